@@ -1,0 +1,1 @@
+"""Control laws (pure numpy) and their controller FMUs."""

@@ -1,0 +1,187 @@
+"""Time integrators behind one interface (after scipy.integrate.OdeSolver): ``step(h, v_a)`` advances
+the state by h with the actuator voltages held constant (zero-order hold) over the step.
+
+- ``NewmarkIntegrator``: Newmark-beta, average acceleration (beta = 1/4, gamma = 1/2) as in the seed,
+  second order and unconditionally stable for linear systems; the nonlinear terms are resolved by
+  Newton iterations on the acceleration with an exact (complex-step) tangent that is reused while it
+  keeps converging fast (docs/model.md, "Integrator").
+- ``ScipyReference``: adaptive scipy ``solve_ivp`` on the first-order form, for verification.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .errors import DivergenceError, InputError
+from .model import PipeModel
+
+
+class Integrator:
+    """Common interface: state (t, q, qd, qdd), ``step``, ``get_state``/``set_state`` (deep copies)."""
+
+    def __init__(self, model: PipeModel, t0: float = 0.0, q0=None, qd0=None):
+        self.model = model
+        m = model.ndof
+        self.t = float(t0)
+        self.q = np.zeros(m) if q0 is None else np.array(q0, dtype=float)
+        self.qd = np.zeros(m) if qd0 is None else np.array(qd0, dtype=float)
+        self.v_a = np.zeros(model.n_channels)
+        self.qdd = self._consistent_acceleration(self.v_a)
+
+    def _consistent_acceleration(self, v_a):
+        hub = self.model.hub(self.t)
+        zero = np.zeros(self.model.ndof)
+        f = self.model.residual(self.q, self.qd, zero, hub.Omega, hub.Omega_dot, v_a)
+        return np.linalg.solve(self.model.mass_matrix(self.q), -f)
+
+    def step(self, h: float, v_a=None) -> None:
+        raise NotImplementedError
+
+    def advance(self, t_end: float, h_max: float, v_a=None) -> None:
+        """Integrate to t_end in equal sub-steps no longer than h_max (voltages held constant)."""
+        span = t_end - self.t
+        if not np.isfinite(span) or span < 0:
+            raise InputError(f"end time {t_end!r} is before the current time {self.t!r}")
+        if span == 0:
+            return
+        k = max(1, int(np.ceil(span / h_max - 1e-9)))
+        h = span / k
+        for _ in range(k):
+            self.step(h, v_a)
+
+    def _check_step(self, h, v_a):
+        if not (isinstance(h, (float, int, np.floating)) and np.isfinite(h) and h > 0):
+            raise InputError(f"step size h = {h!r} is not accepted; accepted: a finite number > 0 s")
+        return self.model._zero_v if v_a is None else self.model.check_voltages(v_a)
+
+    def _check_state(self):
+        q = self.q
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.qd))):
+            raise DivergenceError(f"state became non-finite at t = {self.t:.6g} s")
+        L = self.model.params.L
+        lat = self.model.tip_lateral(q)
+        ax = self.model.tip_axial(q)
+        if abs(lat) > L or abs(ax) > L:
+            raise DivergenceError(
+                f"deflection larger than the pipe at t = {self.t:.6g} s: tip_lateral = {lat:.4g} m, "
+                f"tip_axial = {ax:.4g} m, L = {L:g} m")
+
+    def get_state(self) -> dict:
+        return copy.deepcopy({"t": self.t, "q": self.q, "qd": self.qd, "qdd": self.qdd, "v_a": self.v_a})
+
+    def set_state(self, state: dict) -> None:
+        s = copy.deepcopy(state)
+        self.t, self.q, self.qd, self.qdd, self.v_a = s["t"], s["q"], s["qd"], s["qdd"], s["v_a"]
+
+
+class NewmarkIntegrator(Integrator):
+    """Newmark average-acceleration method with Newton iterations on the nonlinear terms.
+
+    Each step solves R(q_pred + beta h^2 a, qd_pred + gamma h a, a) = 0 for the end-of-step
+    acceleration a. The tangent dR/da is exact (complex step). It is kept (with its inverse) while
+    iterations contract quickly and refreshed when h changes or convergence slows. A step is accepted
+    when the estimated remaining displacement error theta/(1 - theta) * beta h^2 |da| is below
+    ``atol + rtol * |q|``, theta being the measured contraction rate of the iteration.
+    """
+
+    def __init__(self, model, t0=0.0, q0=None, qd0=None, beta=0.25, gamma=0.5,
+                 rtol=1e-10, atol=1e-14, max_iter=25):
+        super().__init__(model, t0, q0, qd0)
+        self.beta, self.gamma = beta, gamma
+        self.rtol = rtol
+        self.atol = atol * model.params.L
+        self.max_iter = max_iter
+        self._tangent_inv = None
+        self._tangent_h = None
+        self._theta = 1.0  # contraction estimate; 1 forces a verifying iteration
+        self._since_check = 0
+        self.newton_iterations = 0  # total, for diagnostics
+        self.tangent_updates = 0
+
+    def _refresh_tangent(self, q, qd, a, hub, v, h):
+        T = self.model.newmark_tangent(q, qd, a, hub.Omega, hub.Omega_dot, v, self.beta * h * h, self.gamma * h)
+        self._tangent_inv = np.linalg.inv(T)
+        self._tangent_h = h
+        self.tangent_updates += 1
+
+    def step(self, h, v_a=None):
+        v = self._check_step(h, v_a)
+        model = self.model
+        t1 = self.t + h
+        hub = model.hub(t1)
+        bh2, gh = self.beta * h * h, self.gamma * h
+        q_pred = self.q + h * self.qd + (0.5 - self.beta) * h * h * self.qdd
+        qd_pred = self.qd + (1.0 - self.gamma) * h * self.qdd
+        a = self.qdd.copy()
+        if self._tangent_inv is None or h != self._tangent_h:
+            self._refresh_tangent(q_pred + bh2 * a, qd_pred + gh * a, a, hub, v, h)
+            self._theta = 1.0
+        prev = None  # displacement size of the previous correction within this step
+        refreshed = False
+        verify = self._since_check >= 50  # re-measure the contraction rate now and then
+        for it in range(1, self.max_iter + 1):
+            q1 = q_pred + bh2 * a
+            r = model.residual(q1, qd_pred + gh * a, a, hub.Omega, hub.Omega_dot, v)
+            da = -(self._tangent_inv @ r)
+            a = a + da
+            self.newton_iterations += 1
+            dq = bh2 * np.max(np.abs(da))
+            if not np.isfinite(dq):
+                raise DivergenceError(f"Newton iteration produced a non-finite state in the step to t = {t1:.6g} s")
+            tol = self.atol + self.rtol * np.max(np.abs(q1))
+            if prev is not None:
+                self._theta = min(max(dq / prev, 1e-12), 1.0) if prev > 0 else 1e-12
+            theta = self._theta
+            if dq <= 1e-3 * tol:
+                break
+            if theta < 0.5 and theta / (1.0 - theta) * dq <= tol and (prev is not None or not verify):
+                break
+            if it >= 4 and not refreshed:  # slow contraction: exact tangent at the current iterate
+                self._refresh_tangent(q_pred + bh2 * a, qd_pred + gh * a, a, hub, v, h)
+                refreshed, prev = True, None
+                continue
+            prev = dq
+        else:
+            raise DivergenceError(f"Newton iterations did not converge in the step to t = {t1:.6g} s "
+                                  f"(last correction {dq:.3g} m, tolerance {tol:.3g} m)")
+        self._since_check = 0 if it > 1 else self._since_check + 1
+        self.t = t1
+        self.q = q_pred + bh2 * a
+        self.qd = qd_pred + gh * a
+        self.qdd = a
+        self.v_a = v
+        self._check_state()
+
+
+class ScipyReference(Integrator):
+    """Adaptive reference integrator (scipy ``solve_ivp``) on y = [q, qd] behind the same interface."""
+
+    def __init__(self, model, t0=0.0, q0=None, qd0=None, method="DOP853", rtol=1e-11, atol=1e-14):
+        super().__init__(model, t0, q0, qd0)
+        self.method, self.rtol, self.atol = method, rtol, atol
+
+    def _rhs(self, t, y, v):
+        m = self.model.ndof
+        q, qd = y[:m], y[m:]
+        hub = self.model.hub(t)
+        f = self.model.residual(q, qd, np.zeros(m), hub.Omega, hub.Omega_dot, v)
+        return np.concatenate([qd, np.linalg.solve(self.model.mass_matrix(q), -f)])
+
+    def step(self, h, v_a=None):
+        v = self._check_step(h, v_a)
+        y0 = np.concatenate([self.q, self.qd])
+        sol = solve_ivp(self._rhs, (self.t, self.t + h), y0, method=self.method, rtol=self.rtol,
+                        atol=self.atol * self.model.params.L, args=(v,))
+        if not sol.success:
+            raise DivergenceError(f"reference integrator failed at t = {self.t:.6g} s: {sol.message}")
+        m = self.model.ndof
+        self.t = self.t + h
+        self.q, self.qd = sol.y[:m, -1].copy(), sol.y[m:, -1].copy()
+        self.v_a = v
+        self.qdd = self._consistent_acceleration(v)
+        self._check_state()
+
+
+INTEGRATORS = {"newmark": NewmarkIntegrator, "scipy": ScipyReference}

@@ -1,0 +1,275 @@
+"""Discrete equations of motion of the rotating fluid-conveying pipe with piezo layers.
+
+The equations are derived in docs/model.md from the seed's energies (Eqs. 2-13) with Lagrange's
+equation (Eq. 1). In the rotating frame (i along the undeformed pipe, j in the plane of rotation) a
+point at arc coordinate x sits at
+
+    p(x) = (r_hub + x + w1, w2),   w1 = s - 1/2 int_0^x w2'^2      (seed Eq. 7)
+
+with s = phi1 . q1 and w2 = phi2 . q2 (seed Eq. 14). The residual
+
+    R(q, qd, qdd; Omega, Omega_dot, v_a) = M(q) qdd + f(q, qd; Omega, Omega_dot) + K_pea v_a
+
+vanishes along a motion. It is assembled from Gauss-Legendre sums over precomputed shape-function
+tables, with no Python loop over quadrature points:
+
+- inertia of pipe, fluid mass, piezo layers and tip mass: sum mu J^T a_abs (d'Alembert form of the
+  Lagrange equations for the kinetic energy of seed Eq. 6 with the velocity of Eq. 4);
+- the fluid's relative-velocity terms of seed Eq. 5 (Coriolis, centrifugal, the quartic U^2 w2'^4 term);
+- conservative follower work W_c of seed Eq. 12;
+- the discharge work of seed Eq. 13, with the end's absolute velocity (default) or the relative one;
+- elastic energy of seed Eqs. 8 and 10 (piezo stiffness switchable), electromechanical coupling of
+  each layer as its own voltage channel (seed Eqs. 15-17).
+
+Every term is a polynomial in (q, qd, qdd), so complex-step differentiation gives exact Jacobians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import basis as _basis
+from .errors import InputError
+from .hub import hub_motion
+from .parameters import PlantParameters
+
+
+@dataclass(frozen=True)
+class HubState:
+    theta: float
+    Omega: float
+    Omega_dot: float
+
+
+class PipeModel:
+    """Pure numerical plant model: parameters and mode count in, residual/mass/outputs out (numpy only).
+
+    Generalised coordinates: q = [q1 (stretch s, n), q2 (lateral w2, n)], metres.
+    Voltage channels: two per patch, channel 0 is the layer on the +j side, channel 1 the -j side.
+    """
+
+    N_CHANNELS = 2
+
+    def __init__(self, params: PlantParameters | None = None, n_modes: int = 3, basis: str = "auto"):
+        if params is None:
+            params = PlantParameters()
+        if not isinstance(n_modes, (int, np.integer)) or isinstance(n_modes, bool) or not 1 <= n_modes <= 20:
+            raise InputError(f"n_modes = {n_modes!r} is not accepted; accepted: an integer in [1, 20]")
+        self.params = p = params
+        self.n = n = int(n_modes)
+        self.ndof = 2 * n
+        self.n_channels = self.N_CHANNELS
+        self.basis, funcs = _basis.trial_functions(n, basis)
+        self._funcs = funcs
+        L = p.L
+
+        # -- quadrature on [0, L], split at the patch edges so that piecewise data are integrated exactly
+        xa = p.piezo_x0 / L
+        xb = (p.piezo_x0 + p.piezo_length) / L
+        breaks = [xa, xb] if p.has_piezo else []
+        xi, wxi = _basis.gauss_segments(breaks, 2 * n + 6)
+        x = L * xi
+        w = L * wxi
+        self.x_quad, self.w_quad = x, w
+        on_patch = (xi > xa) & (xi < xb) if p.has_piezo else np.zeros_like(xi, dtype=bool)
+
+        mu = np.full_like(x, p.pipe_mass_per_length + p.fluid_mass_per_length)
+        mu[on_patch] += p.piezo_mass_per_length
+        EA = np.full_like(x, p.EA)
+        EI = np.full_like(x, p.EI)
+        if p.piezo_stiffness:
+            EA[on_patch] += p.piezo_EA
+            EI[on_patch] += p.piezo_EI
+
+        # -- shape-function tables (x-derivatives: d/dx = (1/L) d/dxi)
+        P = _basis.evaluate(funcs, xi)  # same functions for s (phi1) and w2 (phi2), seed Eq. 43
+        D = _basis.evaluate(funcs, xi, 1) / L
+        DD = _basis.evaluate(funcs, xi, 2) / L**2
+        G = _basis.slope_gram_running(funcs, xi) / L  # int_0^x phi' phi'^T dx
+        one = np.array([1.0])
+        PL = _basis.evaluate(funcs, one)[0]
+        DL = _basis.evaluate(funcs, one, 1)[0] / L
+        GL = _basis.slope_gram_running(funcs, one)[0] / L
+        self.P, self.D, self.DD, self.G = P, D, DD, G
+        self.P_tip, self.D_tip, self.G_tip = PL, DL, GL
+
+        # -- inertia points: the quadrature points plus the tip mass as a point at x = L (last row)
+        self.K = len(x)
+        self._Pin = np.vstack([P, PL])
+        self._Gin = np.concatenate([G, GL[None]], axis=0)
+        self._Xin = p.r_hub + np.append(x, L)
+        self._mu_in = np.append(mu * w, p.m_tip)
+        self._Mw = p.fluid_mass_per_length * w
+        self.mass_per_length = mu
+
+        # -- linear elastic stiffness (seed Eqs. 8, 10)
+        K11 = (D * (EA * w)[:, None]).T @ D
+        K22 = (DD * (EI * w)[:, None]).T @ DD
+        self.K_elastic = np.block([[K11, np.zeros((n, n))], [np.zeros((n, n)), K22]])
+        self._K_damp = p.damping_beta * self.K_elastic
+
+        # -- electromechanical coupling, seed Eqs. 15-17, one column per layer (channel)
+        self.K_pea = np.zeros((2 * n, self.N_CHANNELS))
+        if p.has_piezo:
+            Pa, Pb = _basis.evaluate(funcs, np.array([xa, xb]))
+            Da, Db = _basis.evaluate(funcs, np.array([xa, xb]), 1) / L
+            for c, sign in enumerate((+1.0, -1.0)):
+                z = sign * p.piezo_lever_arm
+                self.K_pea[:n, c] = -p.piezo_e31 * p.piezo_width * (Pb - Pa)  # axial: layer strain s'
+                self.K_pea[n:, c] = p.piezo_e31 * p.piezo_width * z * (Db - Da)  # bending: -z w2''
+            self.capacitance = p.piezo_capacitance
+        else:
+            self.capacitance = 0.0
+
+        self._U = p.U
+        self._MU = p.fluid_mass_per_length * p.U
+        self._absolute_end = p.end_velocity == "absolute"
+        self._zero_v = np.zeros(self.N_CHANNELS)
+
+    # ------------------------------------------------------------------------------------------
+    def hub(self, t: float) -> HubState:
+        p = self.params
+        return HubState(*hub_motion(t, p.omega, p.t_spinup, p.spinup_profile))
+
+    def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
+        """Generalised force imbalance R (2n,) of the equations of motion; zero along a motion."""
+        n, K = self.n, self.K
+        q1, q2 = q[:n], q[n:]
+        q1d, q2d = qd[:n], qd[n:]
+        q1dd, q2dd = qdd[:n], qdd[n:]
+        Pin, Gin, mu = self._Pin, self._Gin, self._mu_in
+        Om, Omd = Omega, Omega_dot
+
+        # kinematics at the inertia points (seed Eqs. 4, 7)
+        s, sd, sdd = Pin @ q1, Pin @ q1d, Pin @ q1dd
+        w, wd, wdd = Pin @ q2, Pin @ q2d, Pin @ q2dd
+        Gq = Gin @ q2  # (K+1, n): int_0^x w2' phi'
+        g_half_dot = Gq @ q2d  # d/dt of (1/2) int w2'^2
+        X = self._Xin + s - 0.5 * (Gq @ q2)  # r + x + w1
+        # absolute acceleration in rotating components (J qdd + Jdot qd + 2 Om S v + Omd S p - Om^2 p)
+        ax = sdd - Gq @ q2dd - (Gin @ q2d) @ q2d - 2.0 * Om * wd - Omd * w - Om * Om * X
+        ay = wdd + 2.0 * Om * (sd - g_half_dot) + Omd * X - Om * Om * w
+        max_ = mu * ax
+        F1 = Pin.T @ max_
+        F2 = Pin.T @ (mu * ay) - Gq.T @ max_
+
+        U = self._U
+        if self._MU != 0.0:
+            Mw, P, D = self._Mw, self.P, self.D
+            d, dd = D @ q2, D @ q2d  # w2', w2'_dot at the pipe points
+            vBx = sd[:K] - g_half_dot[:K] - Om * w[:K]
+            vBy = wd[:K] + Om * X[:K]
+            a1 = Mw * (d * (dd + Om))
+            # fluid relative-velocity terms (seed Eq. 5 in T_f), quartic term and W_c (seed Eq. 12)
+            F1 = F1 - U * (P.T @ a1)
+            F2 = F2 + U * (Gq[:K].T @ a1 + P.T @ (Mw * (dd + Om * (1.0 - 0.5 * d * d)))
+                           + D.T @ (Mw * (d * vBx - vBy))) - U * U * (D.T @ (Mw * (d + 0.5 * d**3)))
+            # discharge at the free end (seed Eq. 13): -M U (v_end + U w2') . delta r(L)
+            MU = self._MU
+            dL = self.D_tip @ q2
+            w2dL, XL = wd[K], X[K]
+            end_y = MU * (w2dL + U * dL + (Om * XL if self._absolute_end else 0.0))
+            F2 = F2 + end_y * self.P_tip
+            if self._absolute_end:
+                end_x = MU * (sd[K] - g_half_dot[K] - Om * w[K])
+                F1 = F1 + end_x * self.P_tip
+                F2 = F2 - end_x * Gq[K]
+
+        F = np.concatenate([F1, F2]) + self.K_elastic @ q
+        if self.params.damping_beta:
+            F = F + self._K_damp @ qd
+        if v_a is not None:
+            F = F + self.K_pea @ v_a
+        return F
+
+    # ------------------------------------------------------------------------------------------
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q) = sum mu J^T J (the residual is linear in qdd with this matrix)."""
+        n = self.n
+        Gq = self._Gin @ q[n:]
+        A = self._Pin * self._mu_in[:, None]
+        M11 = A.T @ self._Pin
+        M12 = -A.T @ Gq
+        M22 = M11 + (Gq * self._mu_in[:, None]).T @ Gq
+        return np.block([[M11, M12], [M12.T, M22]])
+
+    def jacobians(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
+        """Exact (dR/dq, dR/dqd, dR/dqdd) by complex-step differentiation (R is polynomial)."""
+        h = 1e-30
+        m = self.ndof
+        out = []
+        for which in range(3):
+            J = np.empty((m, m))
+            for j in range(m):
+                args = [np.asarray(q, complex), np.asarray(qd, complex), np.asarray(qdd, complex)]
+                args[which] = args[which].copy()
+                args[which][j] += 1j * h
+                J[:, j] = self.residual(*args, Omega, Omega_dot, v_a).imag / h
+            out.append(J)
+        return tuple(out)
+
+    def newmark_tangent(self, q, qd, qdd, Omega, Omega_dot, v_a, beta_h2, gamma_h):
+        """dR/da for q = q_pred + beta h^2 a, qd = qd_pred + gamma h a (one complex residual per column)."""
+        h = 1e-30
+        m = self.ndof
+        T = np.empty((m, m))
+        q = np.asarray(q, complex)
+        qd = np.asarray(qd, complex)
+        qdd = np.asarray(qdd, complex)
+        for j in range(m):
+            e = np.zeros(m, complex)
+            e[j] = 1j * h
+            T[:, j] = self.residual(q + beta_h2 * e, qd + gamma_h * e, qdd + e, Omega, Omega_dot, v_a).imag / h
+        return T
+
+    # ------------------------------------------------------------------------------------------
+    def tip_lateral(self, q) -> float:
+        """w2(L) (m)."""
+        return float(self.P_tip @ q[self.n:])
+
+    def tip_axial(self, q) -> float:
+        """w1(L) = s(L) - 1/2 int_0^L w2'^2 (m), seed Eq. 7."""
+        n = self.n
+        q2 = q[n:]
+        return float(self.P_tip @ q[:n] - 0.5 * q2 @ self.G_tip @ q2)
+
+    def sensor_voltages(self, q) -> np.ndarray:
+        """Open-circuit voltage of each layer, v_s = K_pes^T q / C_p (seed Eq. 15, K_pes = K_pea)."""
+        if self.capacitance == 0.0:
+            return np.zeros(self.N_CHANNELS)
+        return self.K_pea.T @ q / self.capacitance
+
+    def lateral_shape(self, q, x) -> np.ndarray:
+        """w2 at the given positions x (m)."""
+        return _basis.evaluate(self._funcs, np.asarray(x, float) / self.params.L) @ q[self.n:]
+
+    def jacobi_integral(self, q, qd, Omega) -> float:
+        """Rotating-frame energy T2 - T0 + V; conserved for U = 0, constant Omega, no damping/control."""
+        n = self.n
+        Pin, Gin, mu = self._Pin, self._Gin, self._mu_in
+        q2, q2d = q[n:], qd[n:]
+        Gq = Gin @ q2
+        vx = Pin @ qd[:n] - Gq @ q2d
+        vy = Pin @ q2d
+        X = self._Xin + Pin @ q[:n] - 0.5 * (Gq @ q2)
+        w = Pin @ q2
+        T2 = 0.5 * mu @ (vx * vx + vy * vy)
+        T0 = 0.5 * Omega**2 * (mu @ (X * X + w * w))
+        V = 0.5 * q @ self.K_elastic @ q
+        return float(T2 - T0 + V)
+
+    def check_voltages(self, v_a) -> np.ndarray:
+        v = np.asarray(v_a, dtype=float).reshape(-1)
+        if v.shape != (self.N_CHANNELS,):
+            raise InputError(f"v_a has {v.size} entries; accepted: {self.N_CHANNELS} (one per layer)")
+        if not np.all(np.isfinite(v)):
+            bad = int(np.flatnonzero(~np.isfinite(v))[0])
+            raise InputError(f"v_a[{bad + 1}] = {v[bad]!r} is not accepted; accepted: a finite voltage in "
+                             f"[-v_max, v_max] = [{-self.params.v_max:g}, {self.params.v_max:g}] V")
+        over = np.flatnonzero(np.abs(v) > self.params.v_max * (1 + 1e-12))
+        if over.size:
+            k = int(over[0])
+            raise InputError(f"v_a[{k + 1}] = {v[k]:g} V is not accepted; accepted: [-v_max, v_max] = "
+                             f"[{-self.params.v_max:g}, {self.params.v_max:g}] V")
+        return v

@@ -1,0 +1,1 @@
+"""FMPy-based system-level harness: master algorithm, scenarios, recording, plots, sweeps, CLI."""

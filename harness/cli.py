@@ -1,0 +1,28 @@
+"""``pipe-cosim`` command line: one sub-command per job."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pipe-cosim",
+        description="Rotating fluid-conveying pipe with piezo control as FMI 2.0 co-simulation.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    from fmu_plant.commands import add_modes_arguments
+
+    modes = sub.add_parser("modes", help="eigenvalues of the plant linearised about its spinning equilibrium")
+    add_modes_arguments(modes)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "modes":
+        from fmu_plant.commands import run_modes
+
+        return run_modes(args)
+    parser.print_help(sys.stderr)
+    return 2
