@@ -25,13 +25,18 @@ def static_response(model: PipeModel, Omega: float = 0.0, Omega_dot: float = 0.0
     zero = np.zeros(m)
     q = zero.copy() if q0 is None else np.array(q0, float)
     scale = model.params.L
+    prev = np.inf
     for _ in range(max_iter):
         r = model.residual(q, zero, zero, Omega, Omega_dot, v)
         K = model.jacobians(q, zero, zero, Omega, Omega_dot, v)[0]
         dq = np.linalg.solve(K, -r)
         q = q + dq
-        if np.max(np.abs(dq)) <= tol * (scale + np.max(np.abs(q))):
+        size = np.max(np.abs(dq))
+        bound = scale + np.max(np.abs(q))
+        # converged, or stagnated at the round-off level of the (possibly ill-conditioned) basis
+        if size <= tol * bound or (size >= 0.5 * prev and size <= 1e-8 * bound):
             return q
+        prev = size
     raise DivergenceError(f"static equilibrium did not converge (Omega = {Omega:g} rad/s, "
                           f"last correction {np.max(np.abs(dq)):.3g})")
 

@@ -18,7 +18,7 @@ from numpy.polynomial import Legendre, Polynomial
 
 BASES = ("seed", "modal", "auto")
 #: ``auto`` uses the seed's polynomials up to this many modes and the modal basis above.
-AUTO_SEED_MAX_MODES = 6
+AUTO_SEED_MAX_MODES = 4
 
 _DOMAIN = [0.0, 1.0]
 

@@ -15,12 +15,22 @@ from __future__ import annotations
 import math
 
 
-def hub_motion(t: float, omega: float, t_spinup: float, profile: str = "smooth") -> tuple[float, float, float]:
-    """Return (theta, Omega, Omega_dot) at time t >= 0 (rad, rad/s, rad/s^2). Before t = 0 the hub rests."""
+def hub_breakpoints(t_spinup: float, profile: str) -> tuple[float, ...]:
+    """Times at which Omega_dot jumps; integrators stop there and restart with consistent accelerations."""
+    return (0.0, t_spinup) if profile == "ramp" else ()
+
+
+def hub_motion(t: float, omega: float, t_spinup: float, profile: str = "smooth",
+               left: bool = False) -> tuple[float, float, float]:
+    """Return (theta, Omega, Omega_dot) at time t (rad, rad/s, rad/s^2). Before t = 0 the hub rests.
+
+    At a jump of Omega_dot (``hub_breakpoints``) the right limit is returned, or the left limit with
+    ``left=True`` (what a step that ends there must see).
+    """
     if profile == "constant":
         return omega * max(t, 0.0), omega, 0.0
     T = t_spinup
-    if t <= 0.0:
+    if t < 0.0 or (left and t == 0.0):
         return 0.0, 0.0, 0.0
     if profile == "smooth":
         if t < T:
@@ -31,7 +41,7 @@ def hub_motion(t: float, omega: float, t_spinup: float, profile: str = "smooth")
             return theta, Omega, Omega_dot
         return omega * (T / 2.0 + (t - T)), omega, 0.0
     if profile == "ramp":
-        if t < T:
+        if t < T or (left and t == T):
             return omega * t * t / (2.0 * T), omega * t / T, omega / T
         return omega * (T / 2.0 + (t - T)), omega, 0.0
     raise ValueError(f"spinup_profile {profile!r} is not accepted; accepted: smooth, ramp, constant")

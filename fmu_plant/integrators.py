@@ -10,6 +10,7 @@ the state by h with the actuator voltages held constant (zero-order hold) over t
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -30,13 +31,30 @@ class Integrator:
         self.v_a = np.zeros(model.n_channels)
         self.qdd = self._consistent_acceleration(self.v_a)
 
-    def _consistent_acceleration(self, v_a):
-        hub = self.model.hub(self.t)
+    def _consistent_acceleration(self, v_a, left: bool = False):
+        """qdd with R(q, qd, qdd) = 0 at the current time (hub right limit unless ``left``)."""
+        hub = self.model.hub(self.t, left)
         zero = np.zeros(self.model.ndof)
         f = self.model.residual(self.q, self.qd, zero, hub.Omega, hub.Omega_dot, v_a)
         return np.linalg.solve(self.model.mass_matrix(self.q), -f)
 
     def step(self, h: float, v_a=None) -> None:
+        """Advance by h with v_a held (zero volts if None); stops at jumps of Omega_dot inside the step."""
+        v = self._check_step(h, v_a)
+        t_end = self.t + h
+        snap = 1e-9 * h  # times this close to a breakpoint are taken as the breakpoint itself
+        for tb in self.model.hub_breakpoints:
+            if abs(self.t - tb) <= snap:
+                self.t = tb
+            elif abs(t_end - tb) <= snap:
+                t_end = tb
+            elif self.t < tb < t_end:
+                self._step(tb - self.t, v)
+                self.t = tb  # land exactly on the breakpoint
+        self._step(t_end - self.t, v)
+        self.t = t_end
+
+    def _step(self, h: float, v: np.ndarray) -> None:
         raise NotImplementedError
 
     def advance(self, t_end: float, h_max: float, v_a=None) -> None:
@@ -58,7 +76,7 @@ class Integrator:
 
     def _check_state(self):
         q = self.q
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(self.qd))):
+        if not math.isfinite(q @ q + self.qd @ self.qd):
             raise DivergenceError(f"state became non-finite at t = {self.t:.6g} s")
         L = self.model.params.L
         lat = self.model.tip_lateral(q)
@@ -80,78 +98,88 @@ class NewmarkIntegrator(Integrator):
     """Newmark average-acceleration method with Newton iterations on the nonlinear terms.
 
     Each step solves R(q_pred + beta h^2 a, qd_pred + gamma h a, a) = 0 for the end-of-step
-    acceleration a. The tangent dR/da is exact (complex step). It is kept (with its inverse) while
-    iterations contract quickly and refreshed when h changes or convergence slows. A step is accepted
-    when the estimated remaining displacement error theta/(1 - theta) * beta h^2 |da| is below
-    ``atol + rtol * |q|``, theta being the measured contraction rate of the iteration.
+    acceleration a by Newton's method. The tangent dR/da = M(q) + gamma h C + beta h^2 K is
+    M(q_pred) (exact, cheap, recomputed every step) plus the part gamma h C + beta h^2 K taken from an
+    exact complex-step tangent that is refreshed when h changes or the iteration contracts slowly. A
+    step is accepted when the estimated remaining displacement error theta/(1 - theta) |dq_k| of the
+    k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|`` (Euclidean norms),
+    a small fraction of the step's own increment, far below the truncation error.
     """
 
     def __init__(self, model, t0=0.0, q0=None, qd0=None, beta=0.25, gamma=0.5,
-                 rtol=1e-10, atol=1e-14, max_iter=25):
+                 rtol=1e-10, atol=1e-15, max_iter=25):
         super().__init__(model, t0, q0, qd0)
         self.beta, self.gamma = beta, gamma
         self.rtol = rtol
         self.atol = atol * model.params.L
         self.max_iter = max_iter
-        self._tangent_inv = None
+        self._damping_part = None  # gamma h C + beta h^2 K of the last exact tangent
         self._tangent_h = None
-        self._theta = 1.0  # contraction estimate; 1 forces a verifying iteration
-        self._since_check = 0
-        self.newton_iterations = 0  # total, for diagnostics
+        self.newton_iterations = 0  # totals, for diagnostics
         self.tangent_updates = 0
 
     def _refresh_tangent(self, q, qd, a, hub, v, h):
         T = self.model.newmark_tangent(q, qd, a, hub.Omega, hub.Omega_dot, v, self.beta * h * h, self.gamma * h)
-        self._tangent_inv = np.linalg.inv(T)
+        self._damping_part = T - self.model.mass_matrix(q)
         self._tangent_h = h
         self.tangent_updates += 1
 
-    def step(self, h, v_a=None):
-        v = self._check_step(h, v_a)
+    def _restart_if_inputs_jumped(self, v):
+        """Keep qdd consistent with the forcing at the step start (second order with jumping inputs).
+
+        The residual is linear in v_a and qdd, so a voltage jump dv changes the consistent acceleration
+        by exactly -M(q)^-1 K_pea dv. At a jump of Omega_dot the acceleration is recomputed.
+        """
         model = self.model
+        if self.t in model.hub_breakpoints:
+            self.qdd = self._consistent_acceleration(v)
+        elif not np.array_equal(v, self.v_a):
+            self.qdd = self.qdd - np.linalg.solve(model.mass_matrix(self.q), model.K_pea @ (v - self.v_a))
+        self.v_a = v
+
+    def _step(self, h, v):
+        model = self.model
+        self._restart_if_inputs_jumped(v)
         t1 = self.t + h
-        hub = model.hub(t1)
+        hub = model.hub(t1, left=True)
         bh2, gh = self.beta * h * h, self.gamma * h
         q_pred = self.q + h * self.qd + (0.5 - self.beta) * h * h * self.qdd
         qd_pred = self.qd + (1.0 - self.gamma) * h * self.qdd
         a = self.qdd.copy()
-        if self._tangent_inv is None or h != self._tangent_h:
+        if self._damping_part is None or h != self._tangent_h:
             self._refresh_tangent(q_pred + bh2 * a, qd_pred + gh * a, a, hub, v, h)
-            self._theta = 1.0
-        prev = None  # displacement size of the previous correction within this step
+        tangent_inv = np.linalg.inv(model.mass_matrix(q_pred + bh2 * a) + self._damping_part)
+        prev = None  # size of the previous displacement correction in this step
         refreshed = False
-        verify = self._since_check >= 50  # re-measure the contraction rate now and then
-        for it in range(1, self.max_iter + 1):
+        for _ in range(self.max_iter):
             q1 = q_pred + bh2 * a
             r = model.residual(q1, qd_pred + gh * a, a, hub.Omega, hub.Omega_dot, v)
-            da = -(self._tangent_inv @ r)
-            a = a + da
+            da = tangent_inv @ r
+            a = a - da
             self.newton_iterations += 1
-            dq = bh2 * np.max(np.abs(da))
-            if not np.isfinite(dq):
+            dq = bh2 * math.sqrt(da @ da)
+            if not math.isfinite(dq):
                 raise DivergenceError(f"Newton iteration produced a non-finite state in the step to t = {t1:.6g} s")
-            tol = self.atol + self.rtol * np.max(np.abs(q1))
-            if prev is not None:
-                self._theta = min(max(dq / prev, 1e-12), 1.0) if prev > 0 else 1e-12
-            theta = self._theta
+            inc = q1 - self.q
+            tol = self.atol + self.rtol * math.sqrt(inc @ inc)
             if dq <= 1e-3 * tol:
                 break
-            if theta < 0.5 and theta / (1.0 - theta) * dq <= tol and (prev is not None or not verify):
-                break
-            if it >= 4 and not refreshed:  # slow contraction: exact tangent at the current iterate
-                self._refresh_tangent(q_pred + bh2 * a, qd_pred + gh * a, a, hub, v, h)
-                refreshed, prev = True, None
-                continue
+            if prev is not None:
+                theta = dq / prev
+                if theta < 0.5 and theta / (1.0 - theta) * dq <= tol:
+                    break
+                if theta > 1e-2 and not refreshed:  # slow: exact tangent at the current iterate
+                    self._refresh_tangent(q_pred + bh2 * a, qd_pred + gh * a, a, hub, v, h)
+                    tangent_inv = np.linalg.inv(model.mass_matrix(q_pred + bh2 * a) + self._damping_part)
+                    refreshed, dq = True, None
             prev = dq
         else:
             raise DivergenceError(f"Newton iterations did not converge in the step to t = {t1:.6g} s "
                                   f"(last correction {dq:.3g} m, tolerance {tol:.3g} m)")
-        self._since_check = 0 if it > 1 else self._since_check + 1
         self.t = t1
         self.q = q_pred + bh2 * a
         self.qd = qd_pred + gh * a
         self.qdd = a
-        self.v_a = v
         self._check_state()
 
 
@@ -165,13 +193,13 @@ class ScipyReference(Integrator):
     def _rhs(self, t, y, v):
         m = self.model.ndof
         q, qd = y[:m], y[m:]
-        hub = self.model.hub(t)
+        hub = self.model.hub(t, left=t > self._t_start)  # inside (t_start, t_end]: left limit
         f = self.model.residual(q, qd, np.zeros(m), hub.Omega, hub.Omega_dot, v)
         return np.concatenate([qd, np.linalg.solve(self.model.mass_matrix(q), -f)])
 
-    def step(self, h, v_a=None):
-        v = self._check_step(h, v_a)
+    def _step(self, h, v):
         y0 = np.concatenate([self.q, self.qd])
+        self._t_start = self.t
         sol = solve_ivp(self._rhs, (self.t, self.t + h), y0, method=self.method, rtol=self.rtol,
                         atol=self.atol * self.model.params.L, args=(v,))
         if not sol.success:
@@ -180,7 +208,7 @@ class ScipyReference(Integrator):
         self.t = self.t + h
         self.q, self.qd = sol.y[:m, -1].copy(), sol.y[m:, -1].copy()
         self.v_a = v
-        self.qdd = self._consistent_acceleration(v)
+        self.qdd = self._consistent_acceleration(v, left=True)
         self._check_state()
 
 

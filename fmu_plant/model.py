@@ -31,7 +31,7 @@ import numpy as np
 
 from . import basis as _basis
 from .errors import InputError
-from .hub import hub_motion
+from .hub import hub_breakpoints, hub_motion
 from .parameters import PlantParameters
 
 
@@ -101,6 +101,9 @@ class PipeModel:
         self._Xin = p.r_hub + np.append(x, L)
         self._mu_in = np.append(mu * w, p.m_tip)
         self._Mw = p.fluid_mass_per_length * w
+        self._Gin2 = self._Gin.reshape(-1, n)  # 2-D view for fast matrix products
+        self._muPin = self._Pin * self._mu_in[:, None]
+        self._M_rigid = self._muPin.T @ self._Pin  # sum mu phi phi^T (pipe, fluid, piezo, tip)
         self.mass_per_length = mu
 
         # -- linear elastic stiffness (seed Eqs. 8, 10)
@@ -128,55 +131,59 @@ class PipeModel:
         self._zero_v = np.zeros(self.N_CHANNELS)
 
     # ------------------------------------------------------------------------------------------
-    def hub(self, t: float) -> HubState:
+    def hub(self, t: float, left: bool = False) -> HubState:
+        """Hub state at t (right limit at a jump of Omega_dot, left limit with ``left=True``)."""
         p = self.params
-        return HubState(*hub_motion(t, p.omega, p.t_spinup, p.spinup_profile))
+        return HubState(*hub_motion(t, p.omega, p.t_spinup, p.spinup_profile, left))
+
+    @property
+    def hub_breakpoints(self) -> tuple[float, ...]:
+        return hub_breakpoints(self.params.t_spinup, self.params.spinup_profile)
 
     def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
-        """Generalised force imbalance R (2n,) of the equations of motion; zero along a motion."""
+        """Generalised force imbalance R (2n,) of the equations of motion; zero along a motion.
+
+        Written as few, batched numpy operations: this is the hot path of every integrator step.
+        """
         n, K = self.n, self.K
-        q1, q2 = q[:n], q[n:]
-        q1d, q2d = qd[:n], qd[n:]
-        q1dd, q2dd = qdd[:n], qdd[n:]
-        Pin, Gin, mu = self._Pin, self._Gin, self._mu_in
         Om, Omd = Omega, Omega_dot
-
-        # kinematics at the inertia points (seed Eqs. 4, 7)
-        s, sd, sdd = Pin @ q1, Pin @ q1d, Pin @ q1dd
-        w, wd, wdd = Pin @ q2, Pin @ q2d, Pin @ q2dd
-        Gq = Gin @ q2  # (K+1, n): int_0^x w2' phi'
-        g_half_dot = Gq @ q2d  # d/dt of (1/2) int w2'^2
-        X = self._Xin + s - 0.5 * (Gq @ q2)  # r + x + w1
-        # absolute acceleration in rotating components (J qdd + Jdot qd + 2 Om S v + Omd S p - Om^2 p)
-        ax = sdd - Gq @ q2dd - (Gin @ q2d) @ q2d - 2.0 * Om * wd - Omd * w - Om * Om * X
-        ay = wdd + 2.0 * Om * (sd - g_half_dot) + Omd * X - Om * Om * w
+        q2, q2d = q[n:], qd[n:]
+        Q = np.array((q[:n], q2, qd[:n], q2d, qdd[:n], qdd[n:])).T  # (n, 6)
+        s, w, sd, wd, sdd, wdd = (self._Pin @ Q).T  # fields at the inertia points (seed Eqs. 4, 14)
+        GQ = (self._Gin2 @ Q[:, 1:4:2]).reshape(K + 1, n, 2)  # int_0^x phi' phi'^T times q2, q2d
+        Gq = GQ[:, :, 0]
+        g, g_half_dot, g_dd = (Gq @ Q[:, 1::2]).T  # q2.G.q2, q2.G.q2d, q2.G.q2dd
+        X = self._Xin + s - 0.5 * g  # r + x + w1 with w1 = s - 1/2 int w2'^2 (seed Eq. 7)
+        # absolute acceleration in rotating components: J qdd + Jdot qd + 2 Om S v + Omd S p - Om^2 p
+        Om2 = Om * Om
+        ax = sdd - g_dd - GQ[:, :, 1] @ q2d - 2.0 * Om * wd - Omd * w - Om2 * X
+        ay = wdd + 2.0 * Om * (sd - g_half_dot) + Omd * X - Om2 * w
+        mu = self._mu_in
         max_ = mu * ax
-        F1 = Pin.T @ max_
-        F2 = Pin.T @ (mu * ay) - Gq.T @ max_
+        FF = self._Pin.T @ np.array((max_, mu * ay)).T  # (n, 2)
+        F1 = FF[:, 0]
+        F2 = FF[:, 1] - Gq.T @ max_
 
-        U = self._U
         if self._MU != 0.0:
-            Mw, P, D = self._Mw, self.P, self.D
-            d, dd = D @ q2, D @ q2d  # w2', w2'_dot at the pipe points
-            vBx = sd[:K] - g_half_dot[:K] - Om * w[:K]
+            U, MU, Mw = self._U, self._MU, self._Mw
+            d, dd = (self.D @ Q[:, 1:4:2]).T  # w2', d/dt w2' at the pipe points
+            vBx = sd[:K] - g_half_dot[:K] - Om * w[:K]  # absolute pipe velocity, seed Eq. 4
             vBy = wd[:K] + Om * X[:K]
             a1 = Mw * (d * (dd + Om))
-            # fluid relative-velocity terms (seed Eq. 5 in T_f), quartic term and W_c (seed Eq. 12)
-            F1 = F1 - U * (P.T @ a1)
-            F2 = F2 + U * (Gq[:K].T @ a1 + P.T @ (Mw * (dd + Om * (1.0 - 0.5 * d * d)))
-                           + D.T @ (Mw * (d * vBx - vBy))) - U * U * (D.T @ (Mw * (d + 0.5 * d**3)))
+            # fluid relative-velocity terms of T_f (seed Eq. 5), its quartic U^2 term and W_c (Eq. 12)
+            PF = self.P.T @ np.array((a1, Mw * (dd + Om * (1.0 - 0.5 * d * d)))).T
+            F1 = F1 - U * PF[:, 0]
+            F2 = F2 + U * (Gq[:K].T @ a1 + PF[:, 1]) + self.D.T @ (Mw * (U * (d * vBx - vBy)
+                                                                        - U * U * (d + 0.5 * d**3)))
             # discharge at the free end (seed Eq. 13): -M U (v_end + U w2') . delta r(L)
-            MU = self._MU
-            dL = self.D_tip @ q2
-            w2dL, XL = wd[K], X[K]
-            end_y = MU * (w2dL + U * dL + (Om * XL if self._absolute_end else 0.0))
+            end_y = MU * (wd[K] + U * (self.D_tip @ q2) + (Om * X[K] if self._absolute_end else 0.0))
             F2 = F2 + end_y * self.P_tip
             if self._absolute_end:
                 end_x = MU * (sd[K] - g_half_dot[K] - Om * w[K])
                 F1 = F1 + end_x * self.P_tip
                 F2 = F2 - end_x * Gq[K]
 
-        F = np.concatenate([F1, F2]) + self.K_elastic @ q
+        F = np.concatenate((F1, F2)) + self.K_elastic @ q
         if self.params.damping_beta:
             F = F + self._K_damp @ qd
         if v_a is not None:
@@ -187,12 +194,14 @@ class PipeModel:
     def mass_matrix(self, q) -> np.ndarray:
         """M(q) = sum mu J^T J (the residual is linear in qdd with this matrix)."""
         n = self.n
-        Gq = self._Gin @ q[n:]
-        A = self._Pin * self._mu_in[:, None]
-        M11 = A.T @ self._Pin
-        M12 = -A.T @ Gq
-        M22 = M11 + (Gq * self._mu_in[:, None]).T @ Gq
-        return np.block([[M11, M12], [M12.T, M22]])
+        Gq = (self._Gin2 @ q[n:]).reshape(self.K + 1, n)
+        B = Gq * self._mu_in[:, None]
+        out = np.empty((2 * n, 2 * n), dtype=np.result_type(q, float))
+        out[:n, :n] = self._M_rigid
+        out[:n, n:] = -self._muPin.T @ Gq
+        out[n:, :n] = out[:n, n:].T
+        out[n:, n:] = self._M_rigid + B.T @ Gq
+        return out
 
     def jacobians(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
         """Exact (dR/dq, dR/dqd, dR/dqdd) by complex-step differentiation (R is polynomial)."""

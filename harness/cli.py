@@ -14,6 +14,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     modes = sub.add_parser("modes", help="eigenvalues of the plant linearised about its spinning equilibrium")
     add_modes_arguments(modes)
+    from .build import add_build_arguments
+
+    build = sub.add_parser("build", help="build the plant and controller FMUs (FMI 2.0 co-simulation) into dist/")
+    add_build_arguments(build)
     return parser
 
 
@@ -24,5 +28,9 @@ def main(argv=None) -> int:
         from fmu_plant.commands import run_modes
 
         return run_modes(args)
+    if args.command == "build":
+        from .build import run_build
+
+        return run_build(args)
     parser.print_help(sys.stderr)
     return 2

@@ -1,0 +1,227 @@
+"""Controller FMUs: thin pythonfmu adapters over ``fmu_controller.laws``.
+
+All three take the plant's outputs by the plant's names (``q1[k]``, ``q2[k]``, ``q1_dot[k]``,
+``q2_dot[k]``) and give ``v_a[1..N]``, so any of them (or any FMU with the same ports) can drive
+``RotatingPipe``. ``v_a`` is computed from the inputs at the communication point (direct feedthrough);
+``fmi2DoStep(t, h)`` advances the law's internal states to t + h with those inputs held.
+
+The actuator matrix comes from the controller's own nominal plant parameters (same names as the plant's,
+so a master can set both consistently, or set them differently to study model error).
+"""
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from fmu_plant.fmi.plant import parameter_ports, plant_parameters
+from fmu_plant.fmi.ports import Port, indexed
+from fmu_plant.fmi.slave import GuardedSlave
+from fmu_plant.model import PipeModel
+from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
+
+from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_actuator_matrix
+
+#: The nominal plant parameters the actuator matrix K_pea depends on (r_in only for the r_in < r_out check).
+NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "piezo_x0", "piezo_length", "piezo_width", "piezo_thickness",
+                      "piezo_e31", "v_max")
+
+
+class ControllerSlave(GuardedSlave):
+    """Common part: plant-state inputs, voltage outputs, nominal plant parameters, the law's state."""
+
+    n_modes: ClassVar[int] = 3
+    feedthrough: ClassVar[bool] = True
+    nominal: ClassVar[tuple[str, ...]] = NOMINAL_PARAMETERS
+
+    def __init__(self, **kwargs):
+        self._law = None
+        self._preview = None  # law built from the current values before initialisation (initial unknowns)
+        self._v = None  # cached output for the current inputs and law state
+        super().__init__(**kwargs)
+        n = self.n_modes
+        self._q_names = indexed("q1", n) + indexed("q2", n)
+        self._qd_names = indexed("q1_dot", n) + indexed("q2_dot", n)
+
+    # -- ports ----------------------------------------------------------------------------------------
+    def define_ports(self):
+        n, nc = self.n_modes, PipeModel.N_CHANNELS
+        inputs = indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n)
+        ports = []
+        for name in inputs:
+            coord = name.split("[")[0]
+            rate = coord.endswith("_dot")
+            what = "stretch s" if coord.startswith("q1") else "lateral deflection w2"
+            used = "" if self.feedthrough else " (not used by this controller)"
+            ports.append(Port(name, "Real", "input", "continuous", unit="m/s" if rate else "m", start=0.0,
+                              low=None, group="Inputs", description=(
+                                  f"{'Rate of the p' if rate else 'P'}lant's generalised coordinate "
+                                  f"{name.replace('_dot', '')} of the {what}; connect RotatingPipe.{name}{used}")))
+        deps = tuple(inputs) if self.feedthrough else ()
+        for k, name in enumerate(indexed("v_a", nc)):
+            ports.append(Port(name, "Real", "output", "continuous", initial="calculated", unit="V",
+                              dependencies=deps, initial_dependencies=None if self.feedthrough else (),
+                              group="Outputs", description=(
+                                  f"Actuator voltage of piezo layer {k + 1}; connect RotatingPipe.{name}")))
+        if self.nominal:
+            ports += parameter_ports([SPECS_BY_NAME[name] for name in self.nominal], PlantParameters(),
+                                     tunable=("v_max",), group="Nominal plant parameters",
+                                     overrides={"piezo_length": dict(low=0.0, low_open=True)})
+            for p in ports:
+                if p.group == "Nominal plant parameters":
+                    p.description = f"Nominal plant: {p.description}"
+        ports += self.gain_ports()
+        return ports
+
+    def gain_ports(self) -> list[Port]:
+        return []
+
+    @staticmethod
+    def _vector(prefix, values, unit, what, tunable, low_open, units=None):
+        ports = []
+        for k, value in enumerate(np.asarray(values, dtype=float).tolist(), 1):
+            u = units[k - 1] if units else unit
+            port = Port(f"{prefix}[{k}]", "Real", "parameter", "tunable" if tunable else "fixed", initial="exact",
+                        unit=u, start=value, low=0.0, low_open=low_open, group="Gains", description="")
+            port.description = f"{what(k)}; accepted: {port.range_text()}"
+            ports.append(port)
+        return ports
+
+    def coordinate(self, k: int) -> str:
+        n = self.n_modes
+        return f"q1[{k}] (stretch)" if k <= n else f"q2[{k - n}] (lateral)"
+
+    # -- the law --------------------------------------------------------------------------------------
+    def make_law(self):
+        raise NotImplementedError
+
+    def _vec(self, prefix, count):
+        return np.array([self._values[f"{prefix}[{k}]"] for k in range(1, count + 1)])
+
+    def _actuator_matrix(self):
+        params = plant_parameters(self._values, self.nominal)
+        return nominal_actuator_matrix(params, self.n_modes), params.v_max
+
+    def _inputs(self):
+        v = self._values
+        return (np.array([v[name] for name in self._q_names]), np.array([v[name] for name in self._qd_names]))
+
+    def initialize(self, start_time):
+        law = self.make_law()
+        law.reset(start_time)
+        self._law, self._preview, self._v = law, None, None
+
+    def step(self, t, h):
+        q, qd = self._inputs()
+        self._law.advance(t + h, q, qd)
+        self._v = None
+
+    def output_value(self, port):
+        if self._v is None:
+            law = self._law
+            if law is None:  # before initialisation: the initial unknowns from the current values
+                if self._preview is None:
+                    self._preview = self.make_law()
+                    self._preview.reset(self._start_time)
+                law = self._preview
+            self._v = law.output(*self._inputs())
+        return float(self._v[int(port.name[4:-1]) - 1])
+
+    def value_changed(self, port, old):
+        self._v = None
+        if port.causality != "parameter":
+            return
+        self._preview = None
+        if self._mode == "stepping":  # a tunable gain or v_max: a new law that continues the old state
+            law = self.make_law()
+            law.set_state(self._law.get_state())
+            self._law = law
+
+    # -- state ----------------------------------------------------------------------------------------
+    def capture(self):
+        return {"law": self._law.get_state()}
+
+    def restore(self, core):
+        self._v = self._preview = None
+        if core is None:
+            self._law = None
+            return
+        law = self.make_law()
+        law.set_state(core["law"])
+        self._law = law
+
+
+class AdaptiveRobustControllerSlave(ControllerSlave):
+    """The seed's adaptive-robust law (Eqs. 20-29, corrected as in DESIGN.md section 3)."""
+
+    description = ("Adaptive-robust piezo controller of Khajehpour & Azadi (2015), Eqs. 20-29 with the corrections "
+                   "of DESIGN.md section 3 (filtered error, adaptation sign, pseudo-inverse, saturation at v_max)")
+
+    def gain_ports(self):
+        g = default_gains(self.n_modes)["adaptive_robust"]
+        m = 2 * self.n_modes
+        c = self.coordinate
+        ports = self._vector("K_D", g["K_D"], "N.s/m", lambda k: (
+            f"Diagonal entry {k} of the gain K_D on the filtered error sigma (seed Eq. 20), coordinate {c(k)}"),
+            tunable=True, low_open=True)
+        ports += self._vector("Lambda", g["Lambda"], "1/s", lambda k: (
+            f"Diagonal entry {k} of Lambda in sigma = qd + Lambda q (seed Eq. 22 corrected), coordinate {c(k)}"),
+            tunable=True, low_open=True)
+        ports += self._vector("gamma", g["gamma"], None, lambda k: (
+            f"Adaptation rate of the bound estimate mu_hat[{k}] (seed Eq. 28, sign corrected), with |e| counted "
+            "in m (the seed's regressor S = [1, |e|, |e|^2] mixes m and m/s)"),
+            tunable=True, low_open=False, units=("N/m", "N/m2", "N/m3"))
+        ports += self._vector("mu0", g["mu0"], None, lambda k: (
+            f"Initial bound estimate mu_hat[{k}](t0) = delta{k - 1} (seed Eq. 29)"),
+            tunable=False, low_open=False, units=("N", "N/m", "N/m2"))
+        for name, unit, value, low_open, text in (
+                ("epsilon0", "W", g["epsilon0"], True, "Initial boundary-layer width eps(t0) of the robust term "
+                                                      "(seed Eq. 25)"),
+                ("K_epsilon", "1/s", g["K_epsilon"], False, "Decay rate of eps: eps = epsilon0 exp(-K_epsilon "
+                                                           "(t - t0))")):
+            port = Port(name, "Real", "parameter", "fixed", initial="exact", unit=unit, start=float(value), low=0.0,
+                        low_open=low_open, group="Gains", description="")
+            port.description = f"{text}; accepted: {port.range_text()}"
+            ports.append(port)
+        assert len(ports) == 2 * m + 8
+        return ports
+
+    def make_law(self):
+        K, v_max = self._actuator_matrix()
+        m = 2 * self.n_modes
+        v = self._values
+        return AdaptiveRobustLaw(K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
+                                 gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
+                                 mu0=self._vec("mu0", 3))
+
+
+class PDControllerSlave(ControllerSlave):
+    """PD feedback of the generalised coordinates through the actuator pseudo-inverse, saturated."""
+
+    description = ("PD piezo controller: v_a = sat(pinv(K_pea) (kp q + kd qd)) on the nominal actuator matrix, "
+                   "saturated at v_max")
+
+    def gain_ports(self):
+        g = default_gains(self.n_modes)["pd"]
+        c = self.coordinate
+        ports = self._vector("kp", g["kp"], "N/m", lambda k: f"Proportional gain on coordinate {c(k)}",
+                             tunable=True, low_open=False)
+        ports += self._vector("kd", g["kd"], "N.s/m", lambda k: f"Derivative gain on the rate of coordinate {c(k)}",
+                              tunable=True, low_open=False)
+        return ports
+
+    def make_law(self):
+        K, v_max = self._actuator_matrix()
+        m = 2 * self.n_modes
+        return PDLaw(K, v_max, kp=self._vec("kp", m), kd=self._vec("kd", m))
+
+
+class PassiveControllerSlave(ControllerSlave):
+    """Zero volts on every channel: the uncontrolled case."""
+
+    description = "Passive controller: zero volts on every piezo layer (the uncontrolled twin)"
+    feedthrough = False
+    nominal = ()
+
+    def make_law(self):
+        return PassiveLaw(PipeModel.N_CHANNELS)

@@ -1,0 +1,360 @@
+"""Control laws of the piezo-actuated pipe, pure numpy (no FMI): passive, PD and the seed's adaptive-robust law.
+
+Every law maps the plant's generalised coordinates and rates ``q = [q1 (stretch), q2 (lateral)]``,
+``qd`` (2n each) to the actuator voltages ``v_a`` (one per piezo layer), saturated at ``+-v_max``.
+The controller FMUs (``fmu_controller/fmu*.py``) are thin adapters over these classes.
+
+Sign convention (checked against the plant). The plant residual is
+``M qdd + f(q, qd) + K_pea v_a = 0`` (seed Eq. 15), so the generalised control force on the pipe is
+``F = -K_pea v_a``. The laws compute a desired generalised force ``-g`` and realise it with the
+Moore-Penrose pseudo-inverse, ``v_a = sat(pinv(K_pea) g)``, giving (before saturation)
+``F = -P g`` with ``P = K_pea pinv(K_pea)`` the orthogonal projector on the actuated subspace
+range(K_pea). With ``g = kp q + kd qd`` (PD) or ``g = K_D sigma - u0`` (adaptive-robust, seed Eq. 20
+with the pseudo-inverse) the force is restoring and dissipative on that subspace; the seed's Lyapunov
+argument (Eqs. 30-37) therefore holds only for the projected error, and not at all while a channel is
+saturated (DESIGN.md section 3). ``tests/test_control_laws.py`` checks the sign with a static analysis
+of the plant.
+
+Adaptive-robust law (seed Eqs. 20-29, corrected as in DESIGN.md section 3)::
+
+    sigma   = qd + Lambda q                         (Eq. 22 corrected: xi_dot = -Lambda q)
+    e       = [q, qd],  S = [1, |e|, |e|^2]         (Eq. 27)
+    beta    = S mu_hat                              (Eq. 29)
+    u0      = -(beta^2 / (eps + beta |sigma|)) sigma (Eq. 25)
+    v_a     = sat_vmax(pinv(K_pea) (K_D sigma - u0)) (Eq. 20, pseudo-inverse + saturation)
+    mu_hat' = +gamma S^T |sigma|                    (Eq. 28 with the sign corrected: the bound grows)
+    eps'    = -K_eps eps,  eps(t0) = epsilon0       (below Eq. 34)
+
+Internal states are integrated exactly for inputs held constant over a step (zero-order hold, as in a
+co-simulation step): eps analytically from the reset time, mu_hat by the exact integral of a constant
+rate. Gains K_D, Lambda are scalars or per-coordinate vectors (diagonal matrices), gamma a scalar or a
+3-vector (diagonal). The defaults come from ``fmu_controller/data/gains.json`` (``default_gains``).
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+GAINS_FILE = Path(__file__).with_name("data") / "gains.json"
+
+__all__ = [
+    "ControlLawError", "ControlLaw", "PassiveLaw", "PDLaw", "AdaptiveRobustLaw",
+    "nominal_actuator_matrix", "default_gains", "GAINS_FILE",
+]
+
+
+class ControlLawError(ValueError):
+    """A gain, argument or input of a control law outside its accepted range (names it and the range)."""
+
+
+# ---------------------------------------------------------------------------------------------------
+# argument checking
+def _reject(name, value, accepted):
+    raise ControlLawError(f"{name} = {value!r} is not accepted; accepted: {accepted}")
+
+
+def _positive_scalar(name, value, allow_zero=False):
+    accepted = "a finite number >= 0" if allow_zero else "a finite number > 0"
+    if isinstance(value, bool):
+        _reject(name, value, accepted)
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        _reject(name, value, accepted)
+    if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
+        _reject(name, value, accepted)
+    return x
+
+
+def _diag_gain(name, value, size, allow_zero=False, allow_scalar=True):
+    """A scalar or a length-``size`` vector of finite numbers > 0 (>= 0 with allow_zero); returns (size,)."""
+    sign = ">= 0" if allow_zero else "> 0"
+    what = f"a finite number {sign} or a vector of {size} such numbers" if allow_scalar else \
+        f"a vector of {size} finite numbers {sign}"
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        _reject(name, value, what)
+    if isinstance(value, bool) or arr.ndim > 1 or (arr.ndim == 0 and not allow_scalar) or \
+            (arr.ndim == 1 and arr.shape[0] != size):
+        _reject(name, value, what)
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):
+        _reject(name, value, what)
+    return np.broadcast_to(arr, (size,)).copy()
+
+
+def _actuator_matrix(K_pea):
+    try:
+        K = np.array(K_pea, dtype=float)
+    except (TypeError, ValueError):
+        _reject("K_pea", K_pea, "a real (2n, N) actuator matrix")
+    if K.ndim != 2 or K.shape[0] < 2 or K.shape[0] % 2 or K.shape[1] < 1:
+        _reject("K_pea", f"array of shape {K.shape}", "a (2n, N) matrix, 2n even, N >= 1 voltage channels")
+    if not np.all(np.isfinite(K)):
+        _reject("K_pea", "a matrix with non-finite entries", "finite entries")
+    if not np.any(K):
+        _reject("K_pea", "the zero matrix", "a matrix with at least one nonzero entry (a piezo patch)")
+    return K
+
+
+def _time(name, value):
+    if isinstance(value, bool):
+        _reject(name, value, "a finite time in s")
+    try:
+        t = float(value)
+    except (TypeError, ValueError):
+        _reject(name, value, "a finite time in s")
+    if not math.isfinite(t):
+        _reject(name, value, "a finite time in s")
+    return t
+
+
+# ---------------------------------------------------------------------------------------------------
+class ControlLaw:
+    """Interface: ``output`` (no state change), ``advance`` (integrate internal states), state get/set.
+
+    ``q`` and ``qd`` are the plant's 2n generalised coordinates and rates ``[q1, q2]``.
+    """
+
+    n_channels: int
+    t: float
+    v_max: float = math.inf
+
+    def __init__(self, n_channels: int, ndof: int | None = None):
+        if isinstance(n_channels, bool) or not isinstance(n_channels, (int, np.integer)) or n_channels < 1:
+            _reject("n_channels", n_channels, "an integer >= 1")
+        self.n_channels = int(n_channels)
+        self.ndof = ndof  # None: any length of q (the passive law does not read it)
+        self.t = 0.0
+        self.t0 = 0.0
+
+    # -- interface ------------------------------------------------------------------------------
+    def reset(self, t0: float = 0.0) -> None:
+        """Back to the initial internal state at time t0."""
+        self.t0 = self.t = _time("t0", t0)
+
+    def output(self, q, qd) -> np.ndarray:
+        """Actuator voltages v_a (n_channels,) for the current internal state; no state change."""
+        raise NotImplementedError
+
+    def advance(self, t_new: float, q, qd) -> None:
+        """Integrate the internal states from ``self.t`` to ``t_new`` with (q, qd) held constant."""
+        self._step_length(t_new)
+        self.t = float(t_new)
+
+    def get_state(self) -> dict:
+        """Deep copy of the whole internal state."""
+        return copy.deepcopy({"t": self.t, "t0": self.t0})
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from ``get_state`` (deep-copied, the argument is not kept)."""
+        s = copy.deepcopy(dict(state))
+        self.t, self.t0 = float(s["t"]), float(s["t0"])
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _step_length(self, t_new) -> float:
+        t_new = _time("t_new", t_new)
+        dt = t_new - self.t
+        if dt < 0:
+            _reject("t_new", t_new, f"a time >= the law's current time t = {self.t!r} s")
+        return dt
+
+    def _inputs(self, q, qd):
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        m = self.ndof
+        if m is not None and (q.shape != (m,) or qd.shape != (m,)):
+            _reject("q, qd", f"arrays of shapes {q.shape}, {qd.shape}", f"two vectors of {m} entries")
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            name = "q" if not np.isfinite(q).all() else "qd"
+            bad = np.asarray(q if name == "q" else qd)
+            k = int(np.flatnonzero(~np.isfinite(bad))[0])
+            _reject(f"{name}[{k + 1}]", float(bad[k]), "a finite number")
+        return q, qd
+
+
+class PassiveLaw(ControlLaw):
+    """Zero volts on every channel: the uncontrolled twin."""
+
+    def __init__(self, n_channels: int = 2):
+        super().__init__(n_channels)
+        self._zero = np.zeros(self.n_channels)
+
+    def output(self, q, qd) -> np.ndarray:
+        return self._zero.copy()
+
+
+class _PinvLaw(ControlLaw):
+    """Common part of the laws that realise a generalised force through pinv(K_pea) and saturate."""
+
+    def __init__(self, K_pea, v_max):
+        K = _actuator_matrix(K_pea)
+        super().__init__(K.shape[1], K.shape[0])
+        self.K_pea = K
+        self.K_pinv = np.linalg.pinv(K)
+        self.v_max = _positive_scalar("v_max", v_max)
+
+    def _voltage(self, g):
+        # F = -K_pea v_a = -P g on the actuated subspace (module docstring)
+        v = self.K_pinv @ g
+        np.clip(v, -self.v_max, self.v_max, out=v)
+        return v
+
+
+class PDLaw(_PinvLaw):
+    """v_a = sat(pinv(K_pea) (kp q + kd qd)): generalised force -P (kp q + kd qd), restoring and dissipative.
+
+    kp (N/m), kd (N s/m): scalars or per-coordinate vectors (length 2n), >= 0.
+    """
+
+    def __init__(self, K_pea, v_max=200.0, kp=None, kd=None):
+        super().__init__(K_pea, v_max)
+        n = self.ndof // 2
+        if kp is None or kd is None:
+            d = default_gains(n)["pd"]
+            kp = d["kp"] if kp is None else kp
+            kd = d["kd"] if kd is None else kd
+        self.kp = _diag_gain("kp", kp, self.ndof, allow_zero=True)
+        self.kd = _diag_gain("kd", kd, self.ndof, allow_zero=True)
+
+    def output(self, q, qd) -> np.ndarray:
+        q, qd = self._inputs(q, qd)
+        return self._voltage(self.kp * q + self.kd * qd)
+
+
+class AdaptiveRobustLaw(_PinvLaw):
+    """The seed's adaptive-robust law (Eqs. 20-29) with the corrections of DESIGN.md section 3.
+
+    Arguments (defaults from ``default_gains``):
+      K_pea      actuator matrix of the controller's nominal plant (2n, N) (``nominal_actuator_matrix``)
+      v_max      channel voltage limit (V), > 0
+      K_D        (N s/m) > 0, scalar or 2n-vector: the diagonal of the positive definite K_D
+      Lambda     (1/s) > 0, scalar or 2n-vector: filtered error sigma = qd + Lambda q
+      gamma      >= 0, scalar or 3-vector: adaptation rate of the bounds mu_hat (0 freezes a bound)
+      epsilon0   > 0: initial boundary-layer width eps(t0) of the robust term
+      K_epsilon  (1/s) >= 0: eps decays as epsilon0 exp(-K_epsilon (t - t0)) (0: constant eps)
+      mu0        3-vector >= 0: initial bound estimates mu_hat(t0) = [delta0, delta1, delta2]
+    State: t, t0, mu_hat (3,), eps.
+    """
+
+    def __init__(self, K_pea, v_max=200.0, K_D=None, Lambda=None, gamma=None, epsilon0=None,
+                 K_epsilon=None, mu0=None):
+        super().__init__(K_pea, v_max)
+        m = self.ndof
+        given = dict(K_D=K_D, Lambda=Lambda, gamma=gamma, epsilon0=epsilon0, K_epsilon=K_epsilon, mu0=mu0)
+        if any(v is None for v in given.values()):
+            d = default_gains(m // 2)["adaptive_robust"]
+            given = {k: (d[k] if v is None else v) for k, v in given.items()}
+        self.K_D = _diag_gain("K_D", given["K_D"], m)
+        self.Lambda = _diag_gain("Lambda", given["Lambda"], m)
+        self.gamma = _diag_gain("gamma", given["gamma"], 3, allow_zero=True)
+        self.epsilon0 = _positive_scalar("epsilon0", given["epsilon0"])
+        self.K_epsilon = _positive_scalar("K_epsilon", given["K_epsilon"], allow_zero=True)
+        self.mu0 = _diag_gain("mu0", given["mu0"], 3, allow_zero=True, allow_scalar=False)
+        self.reset(0.0)
+
+    def reset(self, t0: float = 0.0) -> None:
+        super().reset(t0)
+        self.mu_hat = self.mu0.copy()
+        self.eps = self.epsilon0
+
+    # -- the law ----------------------------------------------------------------------------------
+    def _regressor(self, q, qd):
+        sigma = qd + self.Lambda * q  # Eq. 22 corrected
+        e2 = float(q @ q + qd @ qd)
+        S = np.array([1.0, math.sqrt(e2), e2])  # Eq. 27, e = [q, qd]
+        return sigma, S
+
+    def robust_term(self, q, qd) -> np.ndarray:
+        """u0 of Eq. 25 for the current bound estimate and eps."""
+        q, qd = self._inputs(q, qd)
+        sigma, S = self._regressor(q, qd)
+        return self._u0(sigma, S)
+
+    def _u0(self, sigma, S):
+        beta = float(S @ self.mu_hat)  # Eq. 29
+        ns = math.sqrt(float(sigma @ sigma))
+        den = self.eps + beta * ns
+        if den <= 0.0:  # sigma = 0 and eps underflowed to 0: u0 -> 0
+            return np.zeros_like(sigma)
+        return (-(beta * beta) / den) * sigma  # Eq. 25
+
+    def output(self, q, qd) -> np.ndarray:
+        q, qd = self._inputs(q, qd)
+        sigma, S = self._regressor(q, qd)
+        return self._voltage(self.K_D * sigma - self._u0(sigma, S))  # Eq. 20 with pinv
+
+    def advance(self, t_new: float, q, qd) -> None:
+        dt = self._step_length(t_new)
+        q, qd = self._inputs(q, qd)
+        if dt > 0.0:
+            sigma, S = self._regressor(q, qd)
+            # Eq. 28 (sign corrected); the rate is constant for held inputs, so this is exact
+            self.mu_hat = self.mu_hat + (self.gamma * S) * (math.sqrt(float(sigma @ sigma)) * dt)
+        self.t = float(t_new)
+        self.eps = self.epsilon0 * math.exp(-self.K_epsilon * (self.t - self.t0))  # eps' = -K_eps eps
+
+    def get_state(self) -> dict:
+        return copy.deepcopy({"t": self.t, "t0": self.t0, "mu_hat": self.mu_hat, "eps": self.eps})
+
+    def set_state(self, state: dict) -> None:
+        s = copy.deepcopy(dict(state))
+        mu = np.array(s["mu_hat"], dtype=float)
+        if mu.shape != (3,) or not np.all(np.isfinite(mu)):
+            _reject("state['mu_hat']", s["mu_hat"], "a vector of 3 finite numbers")
+        self.t, self.t0 = float(s["t"]), float(s["t0"])
+        self.mu_hat, self.eps = mu, float(s["eps"])
+
+
+# ---------------------------------------------------------------------------------------------------
+def nominal_actuator_matrix(params, n_modes: int = 3) -> np.ndarray:
+    """K_pea (2n, N) of the controller's own nominal plant, ``PipeModel(params, n_modes).K_pea``."""
+    from fmu_plant.model import PipeModel  # the only plant import: the nominal model's actuator matrix
+
+    return PipeModel(params, n_modes).K_pea.copy()
+
+
+#: Same numbers as fmu_controller/data/gains.json (a test keeps them equal); used when the file is
+#: not shipped next to this module (e.g. inside an FMU that bundles only the .py files).
+_BUILTIN_GAINS = {
+    "adaptive_robust": {
+        "K_D": {"axial": 0.05, "lateral": 0.05},
+        "Lambda": {"axial": 1.0, "lateral": 1.0},
+        "gamma": [1.0, 1.0, 1.0],
+        "epsilon0": 0.01,
+        "K_epsilon": 0.1,
+        "mu0": [0.0, 0.0, 0.0],
+    },
+    "pd": {
+        "kp": {"axial": 0.05, "lateral": 0.05},
+        "kd": {"axial": 0.05, "lateral": 0.05},
+    },
+}
+
+
+def _expand(value, n):
+    """{"axial": a, "lateral": b} -> 2n-vector [a]*n + [b]*n; other values unchanged."""
+    if isinstance(value, dict):
+        a, b = float(value["axial"]), float(value["lateral"])
+        return np.concatenate([np.full(n, a), np.full(n, b)])
+    return np.array(value, dtype=float) if isinstance(value, list) else value
+
+
+def default_gains(n_modes: int = 3, raw: bool = False) -> dict:
+    """The tuned gains of ``fmu_controller/data/gains.json`` (one set for the seed's four cases).
+
+    Returns ``{"adaptive_robust": {K_D, Lambda, gamma, epsilon0, K_epsilon, mu0}, "pd": {kp, kd}}``
+    with per-coordinate gains expanded to 2n-vectors (n = n_modes); ``raw=True`` returns the file as is.
+    """
+    try:
+        data = json.loads(GAINS_FILE.read_text())
+    except FileNotFoundError:
+        data = copy.deepcopy(_BUILTIN_GAINS)
+    if raw:
+        return data
+    return {law: {k: _expand(v, n_modes) for k, v in data[law].items() if not k.startswith("_")}
+            for law in ("adaptive_robust", "pd")}

@@ -1,0 +1,233 @@
+"""The plant FMU ``RotatingPipe``: a thin adapter over ``PipeModel`` and ``NewmarkIntegrator``.
+
+A communication step of length h is integrated in ``ceil(h / max_internal_step)`` equal Newmark
+sub-steps with the actuator voltages held (zero-order hold), exactly as the monolithic runner does.
+Outputs are the state at the communication point; none depends directly on an input.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from ..hub import hub_motion
+from ..integrators import NewmarkIntegrator
+from ..model import PipeModel
+from ..parameters import PARAMETER_SPECS, PlantParameters
+from .ports import Enumeration, Port, PortError, indexed
+from .slave import MAX_SUBSTEPS, GuardedSlave
+
+#: Parameters that may change between communication steps; the model is rebuilt, the state kept.
+TUNABLE = ("U", "v_max", "damping_beta", "max_internal_step")
+HUB_PARAMETERS = ("omega", "t_spinup", "spinup_profile")
+
+ENUMERATIONS = {
+    "spinup_profile": Enumeration("SpinupProfile", ("smooth", "ramp", "constant"), (
+        "Omega = omega (t/T - sin(2 pi t/T) / (2 pi)) for t < T = t_spinup, omega after (default)",
+        "constant angular acceleration omega/T for t < T, omega after",
+        "Omega = omega from t = 0")),
+    "end_velocity": Enumeration("EndVelocity", ("absolute", "relative"), (
+        "discharge work with the free end's absolute velocity (DESIGN.md section 3, default)",
+        "discharge work with the relative velocity, the seed's Eq. 13 as printed")),
+}
+
+
+def parameter_ports(specs, defaults: PlantParameters, tunable=(), group="Plant parameters", overrides=None):
+    """Ports for plant parameters (PARAMETER_SPECS entries) with their units, ranges and defaults."""
+    overrides = overrides or {}
+    ports = []
+    for spec in specs:
+        default = getattr(defaults, spec.name)
+        variability = "tunable" if spec.name in tunable else "fixed"
+        common = dict(causality="parameter", variability=variability, initial="exact", group=group)
+        if spec.kind == "choice":
+            enum = ENUMERATIONS[spec.name]
+            assert enum.items == spec.choices, spec.name
+            ports.append(Port(spec.name, "Enumeration", description=f"{spec.description}; {enum.text()}",
+                              start=enum.items.index(default) + 1, enumeration=enum, **common))
+        elif spec.kind == "bool":
+            ports.append(Port(spec.name, "Boolean", description=spec.description, start=bool(default), **common))
+        else:
+            kw = dict(low=spec.low, high=spec.high, low_open=spec.low_open, high_open=spec.high_open)
+            kw.update(overrides.get(spec.name, {}))
+            port = Port(spec.name, "Real", description=spec.description, unit=spec.unit or None,
+                        start=float(default), **kw, **common)
+            port.description = f"{spec.description}; accepted: {port.range_text()}"
+            ports.append(port)
+    return ports
+
+
+def plant_parameters(values: dict, names) -> PlantParameters:
+    """PlantParameters from FMU variable values (enumerations as their item names); validates all."""
+    kwargs = {}
+    for name in names:
+        value = values[name]
+        if name in ENUMERATIONS:
+            value = ENUMERATIONS[name].items[int(value) - 1]
+        kwargs[name] = value
+    return PlantParameters().replace(**kwargs)
+
+
+class RotatingPipeSlave(GuardedSlave):
+    """Rotating fluid-conveying pipe with piezo layers (Khajehpour & Azadi 2015), FMI 2.0 co-simulation."""
+
+    #: Number of trial functions for each of s and w2; fixed per build (the generated entry module sets it).
+    n_modes: ClassVar[int] = 3
+    description = ("Rotating flexible cantilever pipe conveying fluid with a piezoelectric patch "
+                   "(Khajehpour & Azadi, LAJSS 12 (2015) 1042-1060)")
+
+    def __init__(self, **kwargs):
+        self._model: PipeModel | None = None
+        self._integ: NewmarkIntegrator | None = None
+        self._params: PlantParameters | None = None
+        self._outputs: dict[str, float] = {}
+        super().__init__(**kwargs)
+        n = self.n_modes
+        self._va = indexed("v_a", PipeModel.N_CHANNELS)
+        self._vs = indexed("v_s", PipeModel.N_CHANNELS)
+        self._q_names = indexed("q1", n) + indexed("q2", n)
+        self._qd_names = indexed("q1_dot", n) + indexed("q2_dot", n)
+
+    # -- ports ----------------------------------------------------------------------------------------
+    def define_ports(self):
+        n, nc = self.n_modes, PipeModel.N_CHANNELS
+        out = dict(causality="output", variability="continuous", initial="calculated", dependencies=(),
+                   initial_dependencies=())  # the pipe starts at rest whatever the parameters
+        ports = parameter_ports(PARAMETER_SPECS, PlantParameters(), tunable=TUNABLE)
+        ports.append(Port("max_internal_step", "Real", "parameter", "tunable", initial="exact", unit="s", start=1e-3,
+                          low=0.0, low_open=True, group="Numerics",
+                          description="Largest Newmark step; a longer communication step is split into equal "
+                                      "sub-steps no longer than this; accepted: a finite number in (0, inf) s"))
+        ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=n, group="Numerics",
+                          description=f"Number n of trial functions for each of s and w2 (seed Eqs. 14, 43); "
+                                      f"fixed at build time: this FMU has n = {n}"))
+        ports.append(Port("n_channels", "Integer", "local", "constant", initial="exact", start=nc, group="Numerics",
+                          description="Number N of voltage channels: one per piezo layer (+j side, -j side)"))
+        side = ("+j side, in the plane of rotation", "-j side")
+        for k, name in enumerate(self._names("v_a", nc)):
+            ports.append(Port(name, "Real", "input", "continuous", unit="V", start=0.0, group="Inputs",
+                              description=f"Actuator voltage of piezo layer {k + 1} ({side[k]}), held over the "
+                                          "communication step; accepted: a finite voltage in [-v_max, v_max]"))
+        for k, name in enumerate(self._names("v_s", nc)):
+            ports.append(Port(name, "Real", unit="V", group="Outputs", description=(
+                f"Open-circuit sensor voltage of piezo layer {k + 1} ({side[k]}), seed Eq. 15"), **out))
+        for coord, what in (("q1", "stretch s"), ("q2", "lateral deflection w2")):
+            for k, name in enumerate(self._names(coord, n)):
+                ports.append(Port(name, "Real", unit="m", group="Outputs", description=(
+                    f"Generalised coordinate {k + 1} of the {what} (seed Eq. 14, trial function {k + 1} of Eq. 43)"),
+                    **out))
+        for coord, what in (("q1_dot", "q1"), ("q2_dot", "q2")):
+            for k, name in enumerate(self._names(coord, n)):
+                ports.append(Port(name, "Real", unit="m/s", group="Outputs",
+                                  description=f"Rate of {what}[{k + 1}]", **out))
+        ports.append(Port("tip_lateral", "Real", unit="m", group="Outputs",
+                          description="Lateral (chordwise) deflection w2 at the free end x = L", **out))
+        ports.append(Port("tip_axial", "Real", unit="m", group="Outputs",
+                          description="Axial deflection w1 = s - 1/2 int w2'^2 at the free end x = L (seed Eq. 7)",
+                          **out))
+        hub = dict(out, initial_dependencies=HUB_PARAMETERS)
+        ports.append(Port("Omega", "Real", unit="rad/s", group="Outputs",
+                          description="Hub angular velocity (prescribed spin-up, see spinup_profile)", **hub))
+        ports.append(Port("Omega_dot", "Real", unit="rad/s2", group="Outputs",
+                          description="Hub angular acceleration", **hub))
+        ports.append(Port("theta", "Real", unit="rad", group="Outputs", description="Hub rotation angle", **hub))
+        return ports
+
+    @staticmethod
+    def _names(prefix, count):
+        return indexed(prefix, count)
+
+    # -- values -----------------------------------------------------------------------------------
+    def check_value(self, port, value):
+        if port.causality == "input":  # v_a[k]
+            v = float(value)
+            vmax = self._values["v_max"]
+            if not (math.isfinite(v) and abs(v) <= vmax * (1 + 1e-12)):
+                port.reject(v, f"a finite voltage in [-v_max, v_max] = [{-vmax:g}, {vmax:g}] V")
+            return v
+        return port.check(value)
+
+    def value_changed(self, port, old):
+        if port.causality != "parameter" or self._mode != "stepping" or port.name == "max_internal_step":
+            return
+        params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])  # validates the whole set
+        self._swap_model(PipeModel(params, self.n_modes), params)
+
+    def _swap_model(self, model: PipeModel, params: PlantParameters) -> None:
+        """Continue the current motion with a rebuilt model (a tunable parameter changed)."""
+        old = self._integ
+        integ = NewmarkIntegrator(model, old.t, old.q, old.qd)
+        integ.v_a = old.v_a.copy()
+        integ.qdd = integ._consistent_acceleration(integ.v_a)  # equilibrium of the new model at t
+        self._model, self._integ, self._params = model, integ, params
+        self._update_outputs(self._time)
+
+    def output_value(self, port):
+        if self._mode in ("instantiated", "initialization"):
+            return self._rest_outputs()[port.name]
+        return self._outputs[port.name]
+
+    def _hub(self, t):
+        v = self._values
+        profile = ENUMERATIONS["spinup_profile"].items[int(v["spinup_profile"]) - 1]
+        return hub_motion(t, v["omega"], v["t_spinup"], profile)
+
+    def _rest_outputs(self) -> dict:
+        """Outputs before the first step: the pipe at rest (q = qd = 0), the hub at the start time."""
+        out = dict.fromkeys(self._q_names + self._qd_names + self._vs + ["tip_lateral", "tip_axial"], 0.0)
+        out["theta"], out["Omega"], out["Omega_dot"] = self._hub(self._start_time)
+        return out
+
+    def _update_outputs(self, t: float) -> None:
+        m, integ = self._model, self._integ
+        q, qd = integ.q, integ.qd
+        out = dict(zip(self._q_names, q.tolist()))
+        out.update(zip(self._qd_names, qd.tolist()))
+        out.update(zip(self._vs, m.sensor_voltages(q).tolist()))
+        out["tip_lateral"] = m.tip_lateral(q)
+        out["tip_axial"] = m.tip_axial(q)
+        hub = m.hub(t)
+        out["theta"], out["Omega"], out["Omega_dot"] = hub.theta, hub.Omega, hub.Omega_dot
+        self._outputs = out
+
+    # -- life cycle ---------------------------------------------------------------------------------
+    def initialize(self, start_time):
+        params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
+        self._model = PipeModel(params, self.n_modes)
+        self._params = params
+        self._integ = NewmarkIntegrator(self._model, start_time)
+        self._update_outputs(start_time)
+
+    def step(self, t, h):
+        h_max = self._values["max_internal_step"]
+        n_sub = max(1, int(math.ceil(h / h_max - 1e-9)))
+        if n_sub > MAX_SUBSTEPS:
+            raise PortError(f"communicationStepSize = {h!r} s needs {n_sub} internal steps of at most "
+                            f"max_internal_step = {h_max!r} s; accepted: at most {MAX_SUBSTEPS} "
+                            "(raise max_internal_step or shorten the step)")
+        h_sub = h / n_sub  # equal sub-steps: the Newmark tangent is reused across steps
+        v = np.array([self._values[name] for name in self._va])
+        integ = self._integ
+        for _ in range(n_sub):
+            integ.step(h_sub, v)
+        self._update_outputs(t + h)
+
+    # -- state ----------------------------------------------------------------------------------------
+    def capture(self):
+        # the whole integrator, Newton tangent cache included: a restored run continues bit-identically
+        return {"integrator": {k: copy.deepcopy(v) for k, v in vars(self._integ).items() if k != "model"}}
+
+    def restore(self, core):
+        if core is None:
+            self._model = self._integ = self._params = None
+            self._outputs = {}
+            return
+        params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
+        if self._model is None or params != self._params:
+            self._model, self._params = PipeModel(params, self.n_modes), params
+        integ = NewmarkIntegrator(self._model)
+        vars(integ).update(copy.deepcopy(core["integrator"]))
+        self._integ = integ
+        self._update_outputs(self._time)

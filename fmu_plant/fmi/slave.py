@@ -1,0 +1,325 @@
+"""``GuardedSlave``: the pythonfmu base class of the project's FMUs.
+
+pythonfmu's native layer turns any Python exception into fmi2Fatal and discards the Python object, so
+a later call can crash the importer. Every FMI entry point here therefore catches everything, logs a
+message that names the variable, the value and the accepted range with status fmi2Error, and returns
+normally; the FMU's binary (``harness/native/fmi2_status_shim.c``) turns that log status into the
+call's fmi2Error. After a failed step or initialisation the instance refuses further steps until
+fmi2Reset or fmi2SetFMUstate; a rejected fmi2Set* leaves the previous value in place.
+
+The FMU state (fmi2GetFMUstate) is a deep copy of everything that determines the continuation:
+variable values, mode, time and the subclass's ``capture()`` (integrator or control-law internals).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any, ClassVar, Iterable
+
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
+from pythonfmu import Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from ..errors import PlantError
+from . import CODE_MARKER
+from . import state as state_codec
+from .ports import Port, PortError
+
+#: The package this code was imported from: ``pipecosim_<tag>`` inside an FMU (harness/build.py).
+CODE_PACKAGE = __name__.split(".")[0] if __name__.startswith("pipecosim_") else "project source"
+
+_VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean, "String": String}
+_EXPECTED = (ValueError, PlantError)  # errors with a message for the user (PortError, ParameterError, ...)
+MAX_SUBSTEPS = 1_000_000
+
+_NAMESPACES: list = []
+
+
+def keep_namespace(namespace: dict) -> None:
+    """Hold one more reference to an FMU entry module's namespace, once per execution of that module.
+
+    pythonfmu 0.7.0's loader (``findClass`` in its PySlaveInstance.cpp) re-executes the entry module in
+    its own namespace on every fmi2Instantiate and then ``Py_DECREF``s that namespace, which it only
+    borrowed (``PyModule_GetDict``). Without this the dict is freed after an instantiation or two and the
+    next one crashes the importing process. The generated entry module calls this on every execution.
+    """
+    _NAMESPACES.append(namespace)
+
+
+class GuardedSlave(Fmi2Slave):
+    """pythonfmu slave over a ``Port`` list. Subclasses provide ``define_ports``, ``initialize``,
+    ``step``, ``output_value``, ``capture``/``restore`` and optionally ``check_value``/``value_changed``.
+    """
+
+    #: Set by the generated entry module of each FMU (harness/build.py): the model description's GUID.
+    fmu_guid: ClassVar[str] = ""
+    author = "pipe-cosim developers"
+    license = "MIT"
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=1e-3)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        if self.fmu_guid:
+            self.guid = self.fmu_guid
+        self._values: dict[str, Any] = {}
+        self._by_vr: dict[int, Port] = {}
+        self.ports: list[Port] = list(self.define_ports()) + [Port(
+            "fmu_code", "String", "local", "constant", initial="exact", start=f"{CODE_MARKER} [{CODE_PACKAGE}]",
+            description="Identifies the FMU's bundled code: code marker and the unique package it was imported from",
+            group="Build")]
+        self.port = {p.name: p for p in self.ports}
+        for p in self.ports:
+            self._register(p)
+        self._mode = "instantiated"  # -> initialization -> stepping -> terminated
+        self._failed: str | None = None
+        self._start_time = 0.0
+        self._time = 0.0
+
+    # -- to be provided by subclasses ----------------------------------------------------------------
+    def define_ports(self) -> Iterable[Port]:
+        raise NotImplementedError
+
+    def initialize(self, start_time: float) -> None:
+        """Build the numerical core from the current values (fmi2ExitInitializationMode)."""
+        raise NotImplementedError
+
+    def step(self, t: float, h: float) -> None:
+        """Advance the core from t to t + h with the inputs held constant."""
+        raise NotImplementedError
+
+    def output_value(self, port: Port):
+        raise NotImplementedError
+
+    def capture(self) -> Any:
+        """Deep copy of the core's state (JSON-able: numbers, strings, lists, dicts, numpy arrays)."""
+        raise NotImplementedError
+
+    def restore(self, core: Any) -> None:
+        """Rebuild the core from the current values and ``capture()`` output."""
+        raise NotImplementedError
+
+    def check_value(self, port: Port, value):
+        """The accepted value of a set, or PortError/ParameterError naming the variable and the range."""
+        return port.check(value)
+
+    def value_changed(self, port: Port, old) -> None:
+        """Hook after a value was stored; raise a ValueError to reject it (the old value is restored)."""
+
+    # -- registration and messages ------------------------------------------------------------------
+    def _register(self, port: Port) -> None:
+        cls = _VARIABLE_CLASSES[port.type]
+        initial = Fmi2Initial[port.initial] if port.initial else None
+        var = cls(port.name, causality=Fmi2Causality[port.causality], variability=Fmi2Variability[port.variability],
+                  initial=initial, description=port.description, getter=lambda p=port: self._read(p))
+        self.register_variable(var, nested=False)
+        port.value_reference = var.value_reference
+        self._by_vr[var.value_reference] = port
+        if port.causality != "output":
+            self._values[port.name] = port.start
+
+    def _error(self, message: str) -> None:
+        self.log(message, Fmi2Status.error)
+
+    def _fail(self, message: str) -> None:
+        self._failed = message
+        self._error(message)
+
+    def _internal(self, call: str, exc: BaseException) -> str:
+        return f"{call}: internal error ({type(exc).__name__}: {exc})"
+
+    # -- values ------------------------------------------------------------------------------------
+    def _read(self, port: Port):
+        if port.causality == "output":
+            return self.output_value(port)
+        return self._values[port.name]
+
+    def _get(self, fmi_type: str, vrs) -> list:
+        fallback = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}[fmi_type]
+        convert = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[fmi_type]
+        out = []
+        for vr in vrs:
+            try:
+                port = self._by_vr.get(vr)
+                if port is None or port.fmi_type != fmi_type:
+                    self._error(f"fmi2Get{fmi_type}: no {fmi_type} variable has valueReference {vr}")
+                    out.append(fallback)
+                    continue
+                out.append(convert(self._read(port)))
+            except _EXPECTED as exc:
+                self._error(f"fmi2Get{fmi_type}: {exc}")
+                out.append(fallback)
+            except Exception as exc:
+                self._error(self._internal(f"fmi2Get{fmi_type}", exc))
+                out.append(fallback)
+        return out
+
+    def _not_settable(self, port: Port) -> str | None:
+        if port.causality not in ("input", "parameter") or port.variability == "constant":
+            return f"variable {port.name!r} has causality {port.causality!r} and cannot be set"
+        if self._mode == "terminated":
+            return f"variable {port.name!r} cannot be set after fmi2Terminate"
+        if port.variability == "fixed" and self._mode == "stepping":
+            return (f"parameter {port.name!r} is fixed (variability 'fixed'); it can only be set before "
+                    f"fmi2ExitInitializationMode (tunable parameters can be changed between steps)")
+        return None
+
+    def _set(self, fmi_type: str, vrs, values) -> None:
+        call = f"fmi2Set{fmi_type}"
+        for vr, value in zip(vrs, values):
+            port = None
+            try:
+                port = self._by_vr.get(vr)
+                if port is None or port.fmi_type != fmi_type:
+                    self._error(f"{call}: no {fmi_type} variable has valueReference {vr}")
+                    continue
+                why = self._not_settable(port)
+                if why:
+                    self._error(f"{call}: {why}")
+                    continue
+                new = self.check_value(port, value)
+                old = self._values[port.name]
+                self._values[port.name] = new
+                try:
+                    self.value_changed(port, old)
+                except BaseException:
+                    self._values[port.name] = old
+                    raise
+            except _EXPECTED as exc:
+                self._error(f"{call}: {exc}")
+            except Exception as exc:
+                self._error(self._internal(f"{call} of {port.name if port else vr!r}", exc))
+
+    def get_real(self, vrs):
+        return self._get("Real", vrs)
+
+    def get_integer(self, vrs):
+        return self._get("Integer", vrs)
+
+    def get_boolean(self, vrs):
+        return self._get("Boolean", vrs)
+
+    def get_string(self, vrs):
+        return self._get("String", vrs)
+
+    def set_real(self, vrs, values):
+        self._set("Real", vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set("Integer", vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set("Boolean", vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set("String", vrs, values)
+
+    # -- life cycle ---------------------------------------------------------------------------------
+    def _guarded(self, call: str, action) -> None:
+        try:
+            action()
+        except _EXPECTED as exc:
+            self._fail(f"{call}: {exc}")
+        except Exception as exc:
+            self._fail(self._internal(call, exc))
+
+    def setup_experiment(self, start_time=0.0, *args, **kwargs):
+        def action():
+            t0 = float(start_time)
+            if not math.isfinite(t0):
+                raise PortError(f"startTime = {t0!r} is not accepted; accepted: a finite time in s")
+            self._start_time = self._time = t0
+        self._guarded("fmi2SetupExperiment", action)
+
+    def enter_initialization_mode(self, *args, **kwargs):
+        self._mode = "initialization"
+
+    def exit_initialization_mode(self, *args, **kwargs):
+        def action():
+            self.initialize(self._start_time)
+            self._time = self._start_time
+            self._mode = "stepping"
+            self._failed = None
+        self._guarded("fmi2ExitInitializationMode", action)
+
+    def terminate(self, *args, **kwargs):
+        self._mode = "terminated"
+
+    def do_step(self, current_time, step_size, *args, **kwargs) -> bool:
+        call = f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)"
+        try:
+            if self._failed is not None:
+                self._error(f"{call}: refused, the FMU stopped after an error ({self._failed}); "
+                            "call fmi2Reset or restore a saved state with fmi2SetFMUstate")
+                return False
+            if self._mode != "stepping":
+                self._error(f"{call}: refused in mode {self._mode!r}; accepted: after fmi2ExitInitializationMode")
+                return False
+            t, h = float(current_time), float(step_size)
+            if not (math.isfinite(h) and h > 0):
+                self._error(f"{call}: communicationStepSize = {h!r} s is not accepted; accepted: a finite number > 0 s")
+                return False
+            if not (math.isfinite(t) and abs(t - self._time) <= 1e-9 * max(1.0, abs(t), abs(self._time))):
+                self._error(f"{call}: currentCommunicationPoint = {t!r} s is not accepted; accepted: the FMU's "
+                            f"time {self._time!r} s (the end of the previous step or of a restored state)")
+                return False
+            self.step(t, h)
+            self._time = t + h
+            return True
+        except _EXPECTED as exc:
+            self._fail(f"{call}: {exc}")
+        except Exception as exc:
+            self._fail(self._internal(call, exc))
+        return False
+
+    # -- FMU state ----------------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        try:
+            return copy.deepcopy({
+                "format": state_codec.FORMAT, "guid": str(self.guid), "model": self.modelName, "mode": self._mode,
+                "start_time": self._start_time, "time": self._time, "failed": self._failed,
+                "values": self._values, "core": self.capture() if self._mode in ("stepping", "terminated") else None,
+            })
+        except Exception as exc:
+            self._error(self._internal("fmi2GetFMUstate", exc))
+            return {"invalid": "fmi2GetFMUstate failed"}
+
+    def _set_fmu_state(self, state):
+        call = "fmi2SetFMUstate"
+        try:
+            if not isinstance(state, dict) or "invalid" in state:
+                reason = state.get("invalid") if isinstance(state, dict) else f"a {type(state).__name__}"
+                self._error(f"{call}: the state is not accepted ({reason}); accepted: a state from "
+                            "fmi2GetFMUstate or fmi2DeSerializeFMUstate of this FMU")
+                return
+            if state.get("guid") != str(self.guid):
+                self._error(f"{call}: the state belongs to another FMU (guid {state.get('guid')}); accepted: a state "
+                            f"of this FMU (guid {self.guid})")
+                return
+            s = copy.deepcopy(state)
+            if set(s["values"]) != set(self._values):
+                self._error(f"{call}: the state's variables do not match this FMU's; accepted: a state of this FMU")
+                return
+        except Exception as exc:
+            self._error(self._internal(call, exc))
+            return
+        try:
+            self._values = s["values"]
+            self._mode, self._start_time, self._time = s["mode"], s["start_time"], s["time"]
+            self._failed = s["failed"]
+            self.restore(s["core"])
+        except _EXPECTED as exc:
+            self._fail(f"{call}: {exc}")
+        except Exception as exc:
+            self._fail(self._internal(call, exc))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        try:
+            return state_codec.encode(state)
+        except Exception as exc:  # never raise into pythonfmu; the shim rejects the bytes on deserialisation
+            return f"unserializable state: {exc}".encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        return state_codec.decode(data)

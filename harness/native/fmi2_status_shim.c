@@ -1,0 +1,401 @@
+/* pipe-cosim FMI 2.0 status shim (compiled by `pipe-cosim build`, see harness/build.py).
+ *
+ * pythonfmu's export library turns every Python exception into fmi2Fatal and then discards the Python
+ * object, so a later call on the same instance can crash the importer; a Python slave cannot return
+ * fmi2Error at all. This library is the FMU's binary (binaries/<platform>/<modelIdentifier>.so): it
+ * loads pythonfmu's library (libpythonfmu-export.so, next to it) and forwards every FMI call. The
+ * Python side never raises; it logs the problem with status fmi2Error and returns normally. The shim
+ * passes its own logger to pythonfmu, notes the worst status logged during the call and returns
+ * fmi2Error (or fmi2Warning) instead of pythonfmu's fmi2OK / fmi2Discard.
+ *
+ * Also: the importer's loggingOn is honoured here (pythonfmu always logs to the shim; messages of
+ * status fmi2Error and fmi2Fatal always reach the importer, the others only with logging on), '%' in
+ * messages is escaped, a serialized state is checked for the FMU's own header before pythonfmu sees
+ * it, fmi2GetFMUstate frees a state it is asked to overwrite, and libpython is loaded on demand when
+ * the importing process is not a Python process.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifndef PIPECOSIM_LIBPYTHON
+#define PIPECOSIM_LIBPYTHON ""
+#endif
+#ifndef PIPECOSIM_LIBPYTHON_PATH
+#define PIPECOSIM_LIBPYTHON_PATH ""
+#endif
+
+#define STATE_MAGIC "pipe-cosim FMU state v1\n"
+#define INNER_NAME "libpythonfmu-export.so"
+
+/* -- the wrapped library ------------------------------------------------------------------------ */
+static struct {
+    void* handle;
+    char error[8192];
+    fmi2InstantiateTYPE* Instantiate;
+    fmi2FreeInstanceTYPE* FreeInstance;
+    fmi2SetupExperimentTYPE* SetupExperiment;
+    fmi2EnterInitializationModeTYPE* EnterInitializationMode;
+    fmi2ExitInitializationModeTYPE* ExitInitializationMode;
+    fmi2TerminateTYPE* Terminate;
+    fmi2ResetTYPE* Reset;
+    fmi2GetRealTYPE* GetReal;
+    fmi2GetIntegerTYPE* GetInteger;
+    fmi2GetBooleanTYPE* GetBoolean;
+    fmi2GetStringTYPE* GetString;
+    fmi2SetRealTYPE* SetReal;
+    fmi2SetIntegerTYPE* SetInteger;
+    fmi2SetBooleanTYPE* SetBoolean;
+    fmi2SetStringTYPE* SetString;
+    fmi2GetFMUstateTYPE* GetFMUstate;
+    fmi2SetFMUstateTYPE* SetFMUstate;
+    fmi2FreeFMUstateTYPE* FreeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE* SerializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE* SerializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE* DeSerializeFMUstate;
+    fmi2DoStepTYPE* DoStep;
+    fmi2GetRealStatusTYPE* GetRealStatus;
+} inner;
+
+static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
+
+static void load_python(void)
+{
+    /* pythonfmu's library needs the Python C API in the process; a C importer may not have it. */
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return;
+    const char* candidates[3] = { getenv("PIPECOSIM_LIBPYTHON"), PIPECOSIM_LIBPYTHON_PATH, PIPECOSIM_LIBPYTHON };
+    for (int i = 0; i < 3; i++) {
+        if (candidates[i] != NULL && candidates[i][0] != '\0' && dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL)) return;
+    }
+}
+
+#define LOAD(name)                                                                                   \
+    inner.name = (fmi2##name##TYPE*)dlsym(inner.handle, "fmi2" #name);                              \
+    if (inner.name == NULL) {                                                                        \
+        snprintf(inner.error, sizeof inner.error, "%s lacks fmi2" #name, path);                      \
+        inner.handle = NULL;                                                                         \
+        return;                                                                                      \
+    }
+
+static void load_inner(void)
+{
+    Dl_info info;
+    char path[4096];
+    if (!dladdr((void*)&load_inner, &info) || info.dli_fname == NULL) {
+        snprintf(inner.error, sizeof inner.error, "cannot locate the FMU binary directory");
+        return;
+    }
+    const char* slash = strrchr(info.dli_fname, '/');
+    size_t dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
+    if (dir + sizeof INNER_NAME >= sizeof path) {
+        snprintf(inner.error, sizeof inner.error, "FMU binary path too long");
+        return;
+    }
+    memcpy(path, info.dli_fname, dir);
+    memcpy(path + dir, INNER_NAME, sizeof INNER_NAME);
+    load_python();
+    inner.handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (inner.handle == NULL) {
+        snprintf(inner.error, sizeof inner.error, "cannot load %s: %s", path, dlerror());
+        return;
+    }
+    LOAD(Instantiate) LOAD(FreeInstance) LOAD(SetupExperiment) LOAD(EnterInitializationMode)
+    LOAD(ExitInitializationMode) LOAD(Terminate) LOAD(Reset) LOAD(GetReal) LOAD(GetInteger)
+    LOAD(GetBoolean) LOAD(GetString) LOAD(SetReal) LOAD(SetInteger) LOAD(SetBoolean) LOAD(SetString)
+    LOAD(GetFMUstate) LOAD(SetFMUstate) LOAD(FreeFMUstate) LOAD(SerializedFMUstateSize)
+    LOAD(SerializeFMUstate) LOAD(DeSerializeFMUstate) LOAD(DoStep) LOAD(GetRealStatus)
+}
+
+/* -- one instance ----------------------------------------------------------------------------------- */
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host; /* the importer's callbacks */
+    fmi2CallbackFunctions mine; /* given to pythonfmu; must outlive the instance */
+    fmi2Status worst;           /* worst status logged during the current call */
+    int logging_on;
+    char* instance_name;
+    char* guid;
+} Shim;
+
+static void forward_log(Shim* s, fmi2String name, fmi2Status status, fmi2String category, fmi2String message)
+{
+    if (s->host.logger == NULL || !(s->logging_on || status >= fmi2Error)) return;
+    /* the message is a printf format for the importer: escape '%' */
+    size_t n = 0, len = message ? strlen(message) : 0;
+    char* escaped = malloc(2 * len + 1);
+    if (escaped == NULL) return;
+    for (size_t i = 0; i < len; i++) {
+        escaped[n++] = message[i];
+        if (message[i] == '%') escaped[n++] = '%';
+    }
+    escaped[n] = '\0';
+    s->host.logger(s->host.componentEnvironment, name, status, category ? category : "", escaped);
+    free(escaped);
+}
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
+                        fmi2String message, ...)
+{
+    Shim* s = (Shim*)env;
+    if (s == NULL) return;
+    if (status > s->worst && status <= fmi2Fatal) s->worst = status;
+    forward_log(s, name, status, category, message);
+}
+
+static void own_log(Shim* s, fmi2Status status, const char* message)
+{
+    forward_log(s, s->instance_name, status, status >= fmi2Error ? "logStatusError" : "logAll", message);
+}
+
+static fmi2Status begin(Shim* s)
+{
+    s->worst = fmi2OK;
+    return fmi2OK;
+}
+
+/* pythonfmu's status of the call, corrected by what the Python side logged during it */
+static fmi2Status finish(Shim* s, fmi2Status st)
+{
+    fmi2Status logged = s->worst;
+    s->worst = fmi2OK;
+    if (st == fmi2Fatal || st == fmi2Error) return st;
+    if (logged >= fmi2Error) return logged;
+    if (logged == fmi2Warning && st == fmi2OK) return fmi2Warning;
+    return st;
+}
+
+#define S ((Shim*)c)
+#define FORWARD(call) \
+    do { begin(S); return finish(S, call); } while (0)
+
+static char* copy_string(const char* text)
+{
+    size_t n = text ? strlen(text) : 0;
+    char* out = malloc(n + 1);
+    if (out) {
+        if (n) memcpy(out, text, n);
+        out[n] = '\0';
+    }
+    return out;
+}
+
+/* -- FMI 2.0 API ------------------------------------------------------------------------------------ */
+const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char* fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions* functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    pthread_once(&inner_once, load_inner);
+    if (inner.handle == NULL) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal", "%s",
+                              inner.error);
+        return NULL;
+    }
+    Shim* s = calloc(1, sizeof(Shim));
+    if (s == NULL) return NULL;
+    if (functions) s->host = *functions;
+    s->mine = s->host;
+    s->mine.logger = shim_logger;
+    s->mine.componentEnvironment = s;
+    s->logging_on = loggingOn == fmi2True;
+    s->instance_name = copy_string(instanceName);
+    s->guid = copy_string(fmuGUID);
+    if (fmuType != fmi2CoSimulation) {
+        own_log(s, fmi2Error, "this FMU supports co-simulation only");
+    } else {
+        s->inner = inner.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine, visible,
+                                     fmi2True);
+    }
+    if (s->inner == NULL) {
+        free(s->instance_name);
+        free(s->guid);
+        free(s);
+        return NULL;
+    }
+    s->worst = fmi2OK;
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (c == NULL) return;
+    inner.FreeInstance(S->inner);
+    free(S->instance_name);
+    free(S->guid);
+    free(S);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    (void)nCategories;
+    (void)categories;
+    S->logging_on = loggingOn == fmi2True;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    FORWARD(inner.SetupExperiment(S->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { FORWARD(inner.EnterInitializationMode(S->inner)); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(inner.ExitInitializationMode(S->inner)); }
+fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(inner.Terminate(S->inner)); }
+fmi2Status fmi2Reset(fmi2Component c) { FORWARD(inner.Reset(S->inner)); }
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    FORWARD(inner.GetReal(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{
+    FORWARD(inner.GetInteger(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{
+    FORWARD(inner.GetBoolean(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+{
+    FORWARD(inner.GetString(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+{
+    FORWARD(inner.SetReal(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
+{
+    FORWARD(inner.SetInteger(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+{
+    FORWARD(inner.SetBoolean(S->inner, vr, nvr, value));
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
+{
+    FORWARD(inner.SetString(S->inner, vr, nvr, value));
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate)
+{
+    begin(S);
+    if (FMUstate == NULL) {
+        own_log(S, fmi2Error, "fmi2GetFMUstate: FMUstate pointer is NULL");
+        return fmi2Error;
+    }
+    if (*FMUstate != NULL) { /* overwrite: free the old state first */
+        fmi2Status st = inner.FreeFMUstate(S->inner, FMUstate);
+        if (st != fmi2OK) return finish(S, st);
+        *FMUstate = NULL;
+    }
+    return finish(S, inner.GetFMUstate(S->inner, FMUstate));
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    if (FMUstate == NULL) {
+        own_log(S, fmi2Error, "fmi2SetFMUstate: FMUstate is NULL");
+        return fmi2Error;
+    }
+    FORWARD(inner.SetFMUstate(S->inner, FMUstate));
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* FMUstate)
+{
+    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
+    begin(S);
+    fmi2Status st = inner.FreeFMUstate(S->inner, FMUstate);
+    *FMUstate = NULL;
+    return finish(S, st);
+}
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t* size)
+{
+    FORWARD(inner.SerializedFMUstateSize(S->inner, FMUstate, size));
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
+{
+    FORWARD(inner.SerializeFMUstate(S->inner, FMUstate, serializedState, size));
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate* FMUstate)
+{
+    /* only states written by this FMU (same GUID) reach pythonfmu */
+    size_t magic = sizeof STATE_MAGIC - 1, guid = strlen(S->guid);
+    if (serializedState == NULL || size < magic + guid + 1 || memcmp(serializedState, STATE_MAGIC, magic) != 0 ||
+        memcmp(serializedState + magic, S->guid, guid) != 0 || serializedState[magic + guid] != '\n') {
+        char msg[512];
+        snprintf(msg, sizeof msg, "fmi2DeSerializeFMUstate: the %zu bytes are not a state serialized by this FMU "
+                 "(accepted: bytes from fmi2SerializeFMUstate of an FMU with guid %s)", size, S->guid);
+        own_log(S, fmi2Error, msg);
+        return fmi2Error;
+    }
+    FORWARD(inner.DeSerializeFMUstate(S->inner, serializedState, size, FMUstate));
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[])
+{
+    own_log(S, fmi2Error, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative=false)");
+    return fmi2Error;
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
+    own_log(S, fmi2Error, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs=false)");
+    return fmi2Error;
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
+    own_log(S, fmi2Error, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder=0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    FORWARD(inner.DoStep(S->inner, currentCommunicationPoint, communicationStepSize,
+                         noSetFMUStatePriorToCurrentPoint));
+}
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    own_log(S, fmi2Error, "fmi2CancelStep is not supported (canRunAsynchronuously=false)");
+    return fmi2Error;
+}
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* value)
+{
+    own_log(S, fmi2Error, "fmi2GetStatus is not supported (the FMU never returns fmi2Pending)");
+    return fmi2Error;
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* value)
+{
+    FORWARD(inner.GetRealStatus(S->inner, s, value));
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* value)
+{
+    own_log(S, fmi2Error, "fmi2GetIntegerStatus is not supported");
+    return fmi2Error;
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* value)
+{
+    if (s == fmi2Terminated && value != NULL) { /* the slave never asks to stop the simulation */
+        *value = fmi2False;
+        return fmi2OK;
+    }
+    own_log(S, fmi2Error, "fmi2GetBooleanStatus: only fmi2Terminated is supported");
+    return fmi2Error;
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* value)
+{
+    own_log(S, fmi2Error, "fmi2GetStringStatus is not supported");
+    return fmi2Error;
+}

@@ -1,0 +1,281 @@
+"""Independent solutions of the limiting-case PDEs/ODEs, for the benchmark tests.
+
+Nothing here imports ``fmu_plant``: every solver works from the governing equation written out below
+(characteristic determinants, closed forms, shooting with ``scipy.integrate.solve_ivp``), so that the
+benchmarks compare the model with physics, not with itself.
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+# ------------------------------------------------------------------------------------------------
+# Uniform cantilever: cos(lam) cosh(lam) + 1 = 0
+# ------------------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=None)
+def cantilever_lambdas(k: int = 3) -> tuple[float, ...]:
+    """First k roots of cos(l) cosh(l) = -1, written as cos(l) + 1/cosh(l) = 0 (well scaled)."""
+    out = []
+    for j in range(1, k + 1):
+        centre = (j - 0.5) * math.pi
+        out.append(brentq(lambda l: math.cos(l) + 1.0 / math.cosh(l), centre - 1.2, centre + 1.2,
+                          xtol=1e-15, rtol=1e-15))
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------------------------------
+# Cantilevered pipe conveying fluid (Gregory & Paidoussis 1966), exact characteristic determinant.
+#
+#   eta'''' + u^2 eta'' + 2 sqrt(beta) u eta_dot' + eta_ddot = 0 ,  xi in [0, 1]
+#   eta(0) = eta'(0) = 0 ,  eta''(1) = eta'''(1) = 0
+#
+# eta = Y(xi) exp(i w tau):  Y'''' + u^2 Y'' + 2 i sqrt(beta) u w Y' - w^2 Y = 0,  Y = sum A_j exp(k_j xi)
+# with k_j the four roots of k^4 + u^2 k^2 + 2 i sqrt(beta) u w k - w^2 = 0. The boundary conditions
+# give a 4x4 matrix with columns (1, k_j, k_j^2 e^k_j, k_j^3 e^k_j). Its determinant is antisymmetric
+# in the k_j (a reorder of numpy's roots flips its sign), so it is divided by the Vandermonde product
+# prod_{i<j} (k_j - k_i): the quotient is a symmetric function of the roots, hence analytic in w and
+# independent of the root order. Instability: Im(w) < 0 (growth exp(-Im(w) tau)).
+# Time scale: tau = t sqrt(EI / ((m + M) L^4)), so a model eigenvalue lambda (rad/s) corresponds to
+# w = -i lambda L^2 sqrt((m + M) / EI).
+# ------------------------------------------------------------------------------------------------
+
+
+def pipe_determinant(w: complex, u: float, beta: float) -> complex:
+    sb = math.sqrt(beta)
+    k = np.roots([1.0, 0.0, u * u, 2j * sb * u * w, -w * w])
+    ek = np.exp(k)
+    A = np.array([np.ones(4, complex), k, k**2 * ek, k**3 * ek])
+    vander = 1.0 + 0j
+    for i in range(4):
+        for j in range(i + 1, 4):
+            vander *= k[j] - k[i]
+    # Scale by exp(-max Re k) so that the value stays O(1) for larger |w|.
+    return np.linalg.det(A) / vander * np.exp(-np.max(k.real))
+
+
+def pipe_root(w0: complex, u: float, beta: float, tol: float = 1e-13, max_iter: int = 60) -> complex:
+    """A root w of the determinant near w0 (complex secant iterations)."""
+    f = lambda w: pipe_determinant(w, u, beta)
+    x0, x1 = complex(w0), complex(w0) * (1 + 1e-4) + 1e-4
+    f0, f1 = f(x0), f(x1)
+    for _ in range(max_iter):
+        if f1 == f0:
+            break
+        x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
+        x0, f0 = x1, f1
+        x1, f1 = x2, f(x2)
+        if abs(x1 - x0) <= tol * max(1.0, abs(x1)):
+            return x1
+    raise RuntimeError(f"pipe determinant: no convergence near w0 = {w0} (u = {u}, beta = {beta})")
+
+
+def pipe_branch(mode: int, beta: float, u_values) -> np.ndarray:
+    """Follow the mode-th root (1-based, w = lambda_k^2 at u = 0) along increasing u by continuation."""
+    lam = cantilever_lambdas(mode)[mode - 1]
+    w = complex(lam * lam)
+    out = []
+    prev = None
+    for u in u_values:
+        guess = w if prev is None else 2 * w - prev  # linear extrapolation
+        w_new = pipe_root(guess, u, beta)
+        prev, w = w, w_new
+        out.append(w_new)
+    return np.array(out)
+
+
+def _crossing_near(mode, beta, u_lo, w_lo, u_hi, w_hi):
+    """u in [u_lo, u_hi] where Im(w) of the branch changes sign; branch followed from (u_lo, w_lo)."""
+    cache = {u_lo: w_lo, u_hi: w_hi}
+
+    def im_w(u):
+        # start from the nearest already known point of the branch
+        nearest = min(cache, key=lambda v: abs(v - u))
+        w = pipe_root(cache[nearest], u, beta)
+        cache[u] = w
+        return w.imag
+
+    u_c = brentq(im_w, u_lo, u_hi, xtol=1e-13, rtol=1e-13)
+    return u_c, pipe_root(cache[min(cache, key=lambda v: abs(v - u_c))], u_c, beta)
+
+
+@functools.lru_cache(maxsize=None)
+def pipe_flutter_onset(beta: float, modes: int = 4, u_max: float = 12.0, du: float = 0.02):
+    """Lowest u where one of the first ``modes`` branches crosses into Im(w) < 0.
+
+    Returns (u_cr, w_cr, mode, crossings) with crossings = [(mode, u, w, direction)] for every sign
+    change of Im(w) found on [0, u_max] (direction -1: destabilising, +1: restabilising).
+    """
+    u = np.arange(0.0, u_max + 0.5 * du, du)
+    branches = np.array([pipe_branch(mode, beta, u) for mode in range(1, modes + 1)])
+    # Guard against the continuation jumping onto another branch: the tracked roots must stay
+    # distinct, also from each other's mirror images -conj(w) (the spectrum is symmetric about
+    # the imaginary axis; a branch that is overdamped may legitimately sit on the mirror image
+    # of itself, so only distinct branches are compared).
+    for i in range(modes):
+        for j in range(i + 1, modes):
+            gap = np.minimum(np.abs(branches[i] - branches[j]), np.abs(branches[i] + np.conj(branches[j])))
+            if np.min(gap[1:]) < 1e-6:
+                raise RuntimeError(f"pipe branches {i + 1} and {j + 1} merged (beta = {beta})")
+    crossings = []
+    for mode in range(1, modes + 1):
+        ws = branches[mode - 1]
+        im = ws.imag
+        for i in np.flatnonzero(np.sign(im[1:]) != np.sign(im[:-1])):
+            if i == 0:
+                continue  # u = 0: Im(w) = 0 exactly (conservative)
+            uc, wc = _crossing_near(mode, beta, u[i], ws[i], u[i + 1], ws[i + 1])
+            crossings.append((mode, uc, wc, -1 if im[i] > 0 else +1))
+    destab = [c for c in crossings if c[3] == -1]
+    first = min(destab, key=lambda c: c[1])
+    return first[1], first[2], first[0], tuple(crossings)
+
+
+# ------------------------------------------------------------------------------------------------
+# Rotating cantilever (inextensible Euler-Bernoulli, no flow), lateral motion in the plane of rotation.
+#
+#   EI W'''' - (T W')' - mu (w^2 + Omega^2) W = 0 ,   T(x) = mu Omega^2 [r (L - x) + (L^2 - x^2)/2]
+#                                                            + m_tip Omega^2 (r + L)
+#   W(0) = W'(0) = 0 ,  W''(L) = 0 ,  EI W'''(L) - T(L) W'(L) + m_tip (w^2 + Omega^2) W(L) = 0
+#
+# Nondimensional (xi = x/L, gamma^2 = mu Omega^2 L^4 / EI, delta = r/L, alpha = m_tip/(mu L),
+# wbar = w sqrt(mu L^4 / EI), lam = wbar^2):
+#   W'''' - t W'' - t' W' - (lam + s g2) W = 0,  t = g2 [delta (1 - xi) + (1 - xi^2)/2 + alpha (1 + delta)]
+#   W'''(1) - t(1) W'(1) + alpha (lam + s g2) W(1) = 0
+# with s = 1 (chordwise, in-plane: the centrifugal in-plane softening) or s = 0 (flapwise).
+# Shooting from xi = 0 with (W'', W''') = (1, 0) and (0, 1); the 2x2 determinant of the two tip
+# conditions vanishes at an eigenvalue.
+# ------------------------------------------------------------------------------------------------
+
+
+def _rot_rhs_factory(lam, g2, delta, alpha, s):
+    c = lam + s * g2
+    t_tip = g2 * alpha * (1.0 + delta)
+
+    def rhs(xi, y):
+        t = g2 * (delta * (1.0 - xi) + 0.5 * (1.0 - xi * xi)) + t_tip
+        tp = -g2 * (delta + xi)
+        # y = [W, W', W'', W'''] for the two shooting solutions stacked
+        return np.array([y[1], y[2], y[3], t * y[2] + tp * y[1] + c * y[0],
+                         y[5], y[6], y[7], t * y[6] + tp * y[5] + c * y[4]])
+
+    return rhs
+
+
+def rotating_determinant(wbar: float, gamma: float, delta: float, alpha: float, flapwise: bool = False,
+                         rtol: float = 1e-12) -> float:
+    lam = wbar * wbar
+    g2 = gamma * gamma
+    s = 0.0 if flapwise else 1.0
+    rhs = _rot_rhs_factory(lam, g2, delta, alpha, s)
+    y0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    sol = solve_ivp(rhs, (0.0, 1.0), y0, method="DOP853", rtol=rtol, atol=1e-14)
+    y = sol.y[:, -1]
+    t1 = g2 * alpha * (1.0 + delta)
+    c = alpha * (lam + s * g2)
+    b1 = (y[2], y[3] - t1 * y[1] + c * y[0])
+    b2 = (y[6], y[7] - t1 * y[5] + c * y[4])
+    return (b1[0] * b2[1] - b1[1] * b2[0]) / (1.0 + abs(y[0]) * abs(y[4]))
+
+
+@functools.lru_cache(maxsize=None)
+def rotating_frequencies(gamma: float, delta: float, alpha: float, count: int = 3, flapwise: bool = False,
+                         step: float = 0.5) -> tuple[float, ...]:
+    """First ``count`` nondimensional frequencies wbar by a sign scan of the shooting determinant plus
+    Brent refinement. The scan starts at wbar = 0 (flapwise) or just above it and steps by ``step``,
+    finer than half the smallest spacing of the roots for the cases used here (checked by the test)."""
+    f = lambda wb: rotating_determinant(wb, gamma, delta, alpha, flapwise)
+    roots = []
+    a = 1e-3
+    fa = f(a)
+    while len(roots) < count:
+        b = a + step
+        fb = f(b)
+        if fa == 0.0:
+            roots.append(a)
+        elif fa * fb < 0:
+            roots.append(brentq(f, a, b, xtol=1e-13, rtol=1e-13))
+        a, fa = b, fb
+        if a > 500:
+            raise RuntimeError("rotating_frequencies: roots not found")
+    return tuple(roots)
+
+
+# ------------------------------------------------------------------------------------------------
+# Static lateral deflection of the rotating pipe conveying fluid (linear BVP, dimensional):
+#
+#   EI w'''' + M U^2 w'' - (T w')' - mu Omega^2 w = q(x)
+#   w(0) = w'(0) = 0 ,  w''(L) = 0 ,  EI w'''(L) - T(L) w'(L) + m_tip Omega^2 w(L) = -P
+#
+# (P: external lateral tip force in +j; q: lateral load per unit length in +j.) Linear, solved exactly
+# by superposition: one particular solution plus two homogeneous ones from x = 0, each by solve_ivp.
+# ------------------------------------------------------------------------------------------------
+
+
+def static_lateral(L, EI, mu, Omega, r, m_tip, MU2, q, P, rtol=1e-12, x_eval=None):
+    """Return w(L) (and w at x_eval if given) of the static BVP above; q is a callable q(x) or a number."""
+    qf = q if callable(q) else (lambda x, q0=float(q): q0)
+    Om2 = Omega * Omega
+    T_tip = m_tip * Om2 * (r + L)
+
+    def T(x):
+        return mu * Om2 * (r * (L - x) + 0.5 * (L * L - x * x)) + T_tip
+
+    def rhs(x, y):
+        Tx, Tp = T(x), -mu * Om2 * (r + x)
+        out = np.empty(12)
+        for j, forced in ((0, 1.0), (4, 0.0), (8, 0.0)):
+            w, w1, w2, w3 = y[j:j + 4]
+            out[j:j + 4] = (w1, w2, w3, (Tx * w2 + Tp * w1 + mu * Om2 * w - MU2 * w2 + forced * qf(x)) / EI)
+        return out
+
+    scale = EI / L**2
+    y0 = np.zeros(12)
+    y0[4 + 2] = 1.0 / L  # homogeneous 1: w''(0) = 1/L
+    y0[8 + 3] = 1.0 / L**2  # homogeneous 2: w'''(0) = 1/L^2
+    sol = solve_ivp(rhs, (0.0, L), y0, method="DOP853", rtol=rtol, atol=1e-16, dense_output=True)
+    y = sol.y[:, -1]
+
+    def bcs(j):
+        w, w1, w2, w3 = y[j:j + 4]
+        return np.array([w2, (EI * w3 - T(L) * w1 + m_tip * Om2 * w) / scale])
+
+    A = np.column_stack([bcs(4), bcs(8)])
+    rhs_bc = -bcs(0) + np.array([0.0, -P / scale])
+    c = np.linalg.solve(A, rhs_bc)
+    wL = y[0] + c[0] * y[4] + c[1] * y[8]
+    if x_eval is None:
+        return wL
+    Y = sol.sol(np.asarray(x_eval, float))
+    return wL, Y[0] + c[0] * Y[4] + c[1] * Y[8]
+
+
+def static_lateral_bvp(L, EI, mu, Omega, r, m_tip, MU2, q0, P, tol=1e-10):
+    """Same BVP as ``static_lateral`` (uniform load q0), by collocation (scipy solve_bvp): a second,
+    unrelated numerical method, to cross-check the shooting solution."""
+    from scipy.integrate import solve_bvp
+
+    Om2 = Omega * Omega
+    T_tip = m_tip * Om2 * (r + L)
+
+    def T(x):
+        return mu * Om2 * (r * (L - x) + 0.5 * (L * L - x * x)) + T_tip
+
+    def fun(x, y):
+        Tp = -mu * Om2 * (r + x)
+        return np.vstack([y[1], y[2], y[3],
+                          (T(x) * y[2] + Tp * y[1] + mu * Om2 * y[0] - MU2 * y[2] + q0) / EI])
+
+    def bc(ya, yb):
+        return np.array([ya[0], ya[1], yb[2], EI * yb[3] - T(L) * yb[1] + m_tip * Om2 * yb[0] + P])
+
+    x = np.linspace(0.0, L, 201)
+    sol = solve_bvp(fun, bc, x, np.zeros((4, x.size)), tol=tol, max_nodes=200000)
+    if not sol.success:
+        raise RuntimeError(sol.message)
+    return float(sol.sol(L)[0])
