@@ -10,13 +10,19 @@ are xi^2 .. xi^(n+1), nearly collinear for large n, so the Gram matrices become 
 (docs/model.md measures it). The ``modal`` basis spans exactly the same V_n: the Ritz eigenvectors of
 the uniform cantilever inside V_n, built stably in a shifted-Legendre representation, mass-normalised
 (int_0^1 psi^2 dxi = 1) and ordered by frequency. Same span, same physics, well conditioned.
+
+Because every function of V_n has zero curvature and zero shear at the tip, a tip load (tip-mass
+inertia, centrifugal tip tension, a tip force) is only approximated, and the error then decays
+algebraically with n (about n^-3.5 with flow). The ``clamped`` basis is the admissible space of
+Rayleigh-Ritz, {p in P_(n+1): p(0) = p'(0) = 0}, which imposes only the geometric conditions and
+converges spectrally with tip loads; it is an option, not the seed's choice (docs/model.md).
 """
 from __future__ import annotations
 
 import numpy as np
 from numpy.polynomial import Legendre, Polynomial
 
-BASES = ("seed", "modal", "auto")
+BASES = ("seed", "modal", "clamped", "auto")
 #: ``auto`` uses the seed's polynomials up to this many modes and the modal basis above.
 AUTO_SEED_MAX_MODES = 4
 
@@ -35,19 +41,26 @@ def seed_polynomials(n: int) -> list[Legendre]:
 
 
 def modal_polynomials(n: int) -> list[Legendre]:
-    """An orthonormal basis of the same span V_n: the Ritz modes of the uniform cantilever."""
-    deg = n + 3
-    # Constraint rows (value at 0, slope at 0, curvature at 1, third derivative at 1) of each
-    # shifted Legendre polynomial P_k(2 xi - 1), k = 0..deg.
-    cons = np.zeros((4, deg + 1))
+    """An orthonormal basis of the seed's span V_n: the Ritz modes of the uniform cantilever in V_n."""
+    return _ritz_modes(n, n + 3, natural_tip_conditions=True)
+
+
+def clamped_polynomials(n: int) -> list[Legendre]:
+    """Ritz modes of the uniform cantilever in {p in P_(n+1): p(0) = p'(0) = 0} (admissible space)."""
+    return _ritz_modes(n, n + 1, natural_tip_conditions=False)
+
+
+def _ritz_modes(n: int, deg: int, natural_tip_conditions: bool) -> list[Legendre]:
+    # Constraint rows (value and slope at 0; curvature and third derivative at 1 if asked) of each
+    # shifted Legendre polynomial P_k(2 xi - 1), k = 0..deg; their null space is the trial space.
+    rows = [(0, 0.0), (1, 0.0)] + ([(2, 1.0), (3, 1.0)] if natural_tip_conditions else [])
+    cons = np.zeros((len(rows), deg + 1))
     for k in range(deg + 1):
         pk = Legendre.basis(k, domain=_DOMAIN)
-        cons[0, k] = pk(0.0)
-        cons[1, k] = pk.deriv(1)(0.0)
-        cons[2, k] = pk.deriv(2)(1.0)
-        cons[3, k] = pk.deriv(3)(1.0)
+        for r, (order, at) in enumerate(rows):
+            cons[r, k] = (pk.deriv(order) if order else pk)(at)
     _, _, vt = np.linalg.svd(cons)
-    null = vt[4:].T  # (deg+1, n): coefficient vectors of a basis of V_n
+    null = vt[len(rows):].T  # (deg+1, n): coefficient vectors of a basis of the trial space
     raw = [Legendre(null[:, j], domain=_DOMAIN) for j in range(n)]
     mass = _gram(raw, 0)
     stiff = _gram(raw, 2)
@@ -90,7 +103,8 @@ def trial_functions(n: int, basis: str = "auto") -> tuple[str, list[Legendre]]:
         raise ValueError(f"basis {basis!r} is not accepted; accepted: one of {', '.join(BASES)}")
     if basis == "auto":
         basis = "seed" if n <= AUTO_SEED_MAX_MODES else "modal"
-    return basis, (seed_polynomials(n) if basis == "seed" else modal_polynomials(n))
+    build = {"seed": seed_polynomials, "modal": modal_polynomials, "clamped": clamped_polynomials}[basis]
+    return basis, build(n)
 
 
 def gauss_segments(breaks: list[float], points_per_segment: int) -> tuple[np.ndarray, np.ndarray]:

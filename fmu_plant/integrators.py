@@ -70,7 +70,7 @@ class Integrator:
             self.step(h, v_a)
 
     def _check_step(self, h, v_a):
-        if not (isinstance(h, (float, int, np.floating)) and np.isfinite(h) and h > 0):
+        if not (isinstance(h, (float, int, np.floating)) and math.isfinite(h) and h > 0):
             raise InputError(f"step size h = {h!r} is not accepted; accepted: a finite number > 0 s")
         return self.model._zero_v if v_a is None else self.model.check_voltages(v_a)
 
@@ -81,7 +81,7 @@ class Integrator:
         L = self.model.params.L
         lat = self.model.tip_lateral(q)
         ax = self.model.tip_axial(q)
-        if abs(lat) > L or abs(ax) > L:
+        if not (abs(lat) <= L and abs(ax) <= L):
             raise DivergenceError(
                 f"deflection larger than the pipe at t = {self.t:.6g} s: tip_lateral = {lat:.4g} m, "
                 f"tip_axial = {ax:.4g} m, L = {L:g} m")
@@ -133,7 +133,7 @@ class NewmarkIntegrator(Integrator):
         model = self.model
         if self.t in model.hub_breakpoints:
             self.qdd = self._consistent_acceleration(v)
-        elif not np.array_equal(v, self.v_a):
+        elif (v != self.v_a).any():
             self.qdd = self.qdd - np.linalg.solve(model.mass_matrix(self.q), model.K_pea @ (v - self.v_a))
         self.v_a = v
 

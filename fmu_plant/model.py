@@ -25,6 +25,7 @@ Every term is a polynomial in (q, qd, qdd), so complex-step differentiation give
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,6 +130,8 @@ class PipeModel:
         self._MU = p.fluid_mass_per_length * p.U
         self._absolute_end = p.end_velocity == "absolute"
         self._zero_v = np.zeros(self.N_CHANNELS)
+        self._v_limit = p.v_max * (1 + 1e-12)
+        self._breakpoints = hub_breakpoints(p.t_spinup, p.spinup_profile)
 
     # ------------------------------------------------------------------------------------------
     def hub(self, t: float, left: bool = False) -> HubState:
@@ -138,7 +141,8 @@ class PipeModel:
 
     @property
     def hub_breakpoints(self) -> tuple[float, ...]:
-        return hub_breakpoints(self.params.t_spinup, self.params.spinup_profile)
+        """Times at which Omega_dot jumps (integrators stop and restart there)."""
+        return self._breakpoints
 
     def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
         """Generalised force imbalance R (2n,) of the equations of motion; zero along a motion.
@@ -148,7 +152,7 @@ class PipeModel:
         n, K = self.n, self.K
         Om, Omd = Omega, Omega_dot
         q2, q2d = q[n:], qd[n:]
-        Q = np.array((q[:n], q2, qd[:n], q2d, qdd[:n], qdd[n:])).T  # (n, 6)
+        Q = np.array((q, qd, qdd)).reshape(6, n).T  # columns q1, q2, q1d, q2d, q1dd, q2dd
         s, w, sd, wd, sdd, wdd = (self._Pin @ Q).T  # fields at the inertia points (seed Eqs. 4, 14)
         GQ = (self._Gin2 @ Q[:, 1:4:2]).reshape(K + 1, n, 2)  # int_0^x phi' phi'^T times q2, q2d
         Gq = GQ[:, :, 0]
@@ -241,7 +245,7 @@ class PipeModel:
         """w1(L) = s(L) - 1/2 int_0^L w2'^2 (m), seed Eq. 7."""
         n = self.n
         q2 = q[n:]
-        return float(self.P_tip @ q[:n] - 0.5 * q2 @ self.G_tip @ q2)
+        return float(self.P_tip @ q[:n] - 0.5 * (q2 @ self.G_tip @ q2))
 
     def sensor_voltages(self, q) -> np.ndarray:
         """Open-circuit voltage of each layer, v_s = K_pes^T q / C_p (seed Eq. 15, K_pes = K_pea)."""
@@ -270,13 +274,15 @@ class PipeModel:
 
     def check_voltages(self, v_a) -> np.ndarray:
         v = np.asarray(v_a, dtype=float).reshape(-1)
+        if v.shape == (self.N_CHANNELS,) and math.isfinite(v @ v) and np.abs(v).max() <= self._v_limit:
+            return v  # fast path: the common, valid case
         if v.shape != (self.N_CHANNELS,):
             raise InputError(f"v_a has {v.size} entries; accepted: {self.N_CHANNELS} (one per layer)")
         if not np.all(np.isfinite(v)):
             bad = int(np.flatnonzero(~np.isfinite(v))[0])
             raise InputError(f"v_a[{bad + 1}] = {v[bad]!r} is not accepted; accepted: a finite voltage in "
                              f"[-v_max, v_max] = [{-self.params.v_max:g}, {self.params.v_max:g}] V")
-        over = np.flatnonzero(np.abs(v) > self.params.v_max * (1 + 1e-12))
+        over = np.flatnonzero(np.abs(v) > self._v_limit)
         if over.size:
             k = int(over[0])
             raise InputError(f"v_a[{k + 1}] = {v[k]:g} V is not accepted; accepted: [-v_max, v_max] = "

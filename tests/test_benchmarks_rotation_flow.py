@@ -56,8 +56,8 @@ def case_params(beta, gamma, u, delta, alpha, end_velocity="absolute") -> PlantP
                      r_hub=delta * L, m_tip=alpha * MU * L)
 
 
-def model_tip(p: PlantParameters) -> float:
-    model = PipeModel(p, N_MODES, basis="modal")
+def model_tip(p: PlantParameters, basis: str = "clamped", n_modes: int = N_MODES) -> float:
+    model = PipeModel(p, n_modes, basis=basis)
     return model.tip_lateral(analysis.steady_state(model))
 
 
@@ -77,9 +77,12 @@ def relative_tip_force(p: PlantParameters) -> float:
 
 
 # The cases with a tip force in the exact solution (tip mass with tension or centrifugal m_tip Omega^2 w(L),
-# or the seed's relative-velocity force) combined with u ~ 1 probe the free-end shear: every trial function
-# has phi'''(L) = 0, so with the non-self-adjoint flow terms the Ritz error there decays only like ~n^-3.5
-# (n = 12: 1.2e-4 .. 5.9e-4; n = 20: 2e-5 .. 1e-4). The cases without one agree to < 1e-6.
+# or the seed's relative-velocity force) combined with u ~ 1 probe the free-end shear: every function of the
+# seed's Eq. 43 span has zero tip shear (phi'''(L) = 0), so with the non-self-adjoint flow terms its Ritz
+# error there decays only like ~n^-3.5 (n = 12: 1.2e-4 .. 5.9e-4; n = 20: 2e-5 .. 1e-4). The comparisons
+# at RTOL therefore use the admissible 'clamped' basis (geometric conditions only), which converges
+# spectrally; test_seed_span_converges_to_the_same_deflection checks that the seed's span tends to the
+# same answer. The cases without a tip force agree to < 1e-6 in either basis.
 #            beta     gamma  u     r/L   m_tip/(mu L)
 CASES = {
     "seed-water-slow-hub": (SEED.mass_ratio, 0.006, 0.19, 0.05, 0.0),  # Omega = 0.01 rad/s, U = 0.5 m/s
@@ -140,3 +143,12 @@ def test_independent_bvp_solvers_agree(name):
         a = ind.static_lateral(*args, load, force)
         b = ind.static_lateral_bvp(*args, load, force)
         assert abs(a / b - 1.0) < 1e-7, (name, a, b)
+
+
+@pytest.mark.parametrize("name", ["seed-tip-mass", "heavy-tip-fast"])
+def test_seed_span_converges_to_the_same_deflection(name):
+    """The seed's Eq. 43 span (modal basis) converges algebraically to the exact tip-loaded answer."""
+    p = case_params(*CASES[name])
+    w_exact = bvp_tip(p, coriolis_load(p), 0.0)
+    errors = [abs(model_tip(p, "modal", n) / w_exact - 1.0) for n in (6, 10, 16)]
+    assert errors[0] > errors[1] > errors[2] and errors[2] < 2e-4, errors

@@ -13,6 +13,13 @@
  * messages is escaped, a serialized state is checked for the FMU's own header before pythonfmu sees
  * it, fmi2GetFMUstate frees a state it is asked to overwrite, and libpython is loaded on demand when
  * the importing process is not a Python process.
+ *
+ * Process exit: pythonfmu 0.7.0 keeps its interpreter guard in a static std::shared_ptr and resets it
+ * again from an __attribute__((destructor)), which runs after the static destructors at exit: a
+ * use-after-free that now and then aborts the importer with a corrupted heap after the simulation.
+ * The shim pins itself in memory and registers an exit handler, later than pythonfmu's static
+ * constructors and so run before its static destructors, that releases the guard through pythonfmu's
+ * exported finalizePythonInterpreter(); the late reset then finds an empty pointer.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -60,6 +67,7 @@ static struct {
     fmi2DeSerializeFMUstateTYPE* DeSerializeFMUstate;
     fmi2DoStepTYPE* DoStep;
     fmi2GetRealStatusTYPE* GetRealStatus;
+    void (*finalize)(void); /* pythonfmu's finalizePythonInterpreter */
 } inner;
 
 static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
@@ -81,6 +89,11 @@ static void load_python(void)
         inner.handle = NULL;                                                                         \
         return;                                                                                      \
     }
+
+static void release_python_guard(void)
+{
+    if (inner.finalize != NULL) inner.finalize();
+}
 
 static void load_inner(void)
 {
@@ -109,6 +122,12 @@ static void load_inner(void)
     LOAD(GetBoolean) LOAD(GetString) LOAD(SetReal) LOAD(SetInteger) LOAD(SetBoolean) LOAD(SetString)
     LOAD(GetFMUstate) LOAD(SetFMUstate) LOAD(FreeFMUstate) LOAD(SerializedFMUstateSize)
     LOAD(SerializeFMUstate) LOAD(DeSerializeFMUstate) LOAD(DoStep) LOAD(GetRealStatus)
+    *(void**)&inner.finalize = dlsym(inner.handle, "finalizePythonInterpreter");
+    if (inner.finalize != NULL) {
+        /* stay loaded until exit, so that the handler below runs at exit and not at an importer's dlclose */
+        dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+        atexit(release_python_guard);
+    }
 }
 
 /* -- one instance ----------------------------------------------------------------------------------- */
