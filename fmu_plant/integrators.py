@@ -79,8 +79,9 @@ class Integrator:
         if not math.isfinite(q @ q + self.qd @ self.qd):
             raise DivergenceError(f"state became non-finite at t = {self.t:.6g} s")
         L = self.model.params.L
-        lat = self.model.tip_lateral(q)
-        ax = self.model.tip_axial(q)
+        stretch, lat = self.model._tip_rows @ q  # s(L), w2(L)
+        q2 = q[self.model.n:]
+        ax = stretch - 0.5 * (q2 @ self.model.G_tip @ q2)  # w1(L), seed Eq. 7
         if not (abs(lat) <= L and abs(ax) <= L):
             raise DivergenceError(
                 f"deflection larger than the pipe at t = {self.t:.6g} s: tip_lateral = {lat:.4g} m, "

@@ -26,7 +26,7 @@ Every term is a polynomial in (q, qd, qdd), so complex-step differentiation give
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,11 +36,10 @@ from .hub import hub_breakpoints, hub_motion
 from .parameters import PlantParameters
 
 
-@dataclass(frozen=True)
-class HubState:
-    theta: float
-    Omega: float
-    Omega_dot: float
+class HubState(NamedTuple):
+    theta: float  # hub angle (rad)
+    Omega: float  # hub speed (rad/s)
+    Omega_dot: float  # hub acceleration (rad/s^2)
 
 
 class PipeModel:
@@ -105,6 +104,9 @@ class PipeModel:
         self._Gin2 = self._Gin.reshape(-1, n)  # 2-D view for fast matrix products
         self._muPin = self._Pin * self._mu_in[:, None]
         self._M_rigid = self._muPin.T @ self._Pin  # sum mu phi phi^T (pipe, fluid, piezo, tip)
+        self._b_rx = self._muPin.T @ self._Xin  # sum mu phi (r + x)
+        self._K_cf = np.einsum("k,k,kab->ab", self._mu_in, self._Xin, self._Gin)  # sum mu (r + x) G
+        self._P_Mw = self.P.T @ self._Mw  # int M_f phi
         self.mass_per_length = mu
 
         # -- linear elastic stiffness (seed Eqs. 8, 10)
@@ -112,6 +114,7 @@ class PipeModel:
         K22 = (DD * (EI * w)[:, None]).T @ DD
         self.K_elastic = np.block([[K11, np.zeros((n, n))], [np.zeros((n, n)), K22]])
         self._K_damp = p.damping_beta * self.K_elastic
+        self._has_damping = p.damping_beta != 0.0
 
         # -- electromechanical coupling, seed Eqs. 15-17, one column per layer (channel)
         self.K_pea = np.zeros((2 * n, self.N_CHANNELS))
@@ -130,6 +133,9 @@ class PipeModel:
         self._MU = p.fluid_mass_per_length * p.U
         self._absolute_end = p.end_velocity == "absolute"
         self._zero_v = np.zeros(self.N_CHANNELS)
+        self._tip_rows = np.zeros((2, 2 * n))  # (s(L), w2(L)) = _tip_rows @ q
+        self._tip_rows[0, :n] = PL
+        self._tip_rows[1, n:] = PL
         self._v_limit = p.v_max * (1 + 1e-12)
         self._breakpoints = hub_breakpoints(p.t_spinup, p.spinup_profile)
 
@@ -147,48 +153,56 @@ class PipeModel:
     def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
         """Generalised force imbalance R (2n,) of the equations of motion; zero along a motion.
 
-        Written as few, batched numpy operations: this is the hot path of every integrator step.
+        This is the hot path of every integrator step, so the field values it needs are formed by two
+        matrix products: phi-weighted (linear) and G-weighted (the s-w2 coupling of seed Eq. 7). With
+        S the rotation by 90 degrees and p = (r + x + w1, w2) the position (docs/model.md section 4):
+
+        - a_abs = J qdd + Jdot qd + 2 Om S J qd + Omd S p - Om^2 p,  force sum mu J^T a_abs;
+        - v_B = J qd + Om S p (seed Eq. 4), the absolute pipe velocity used by the fluid terms.
         """
         n, K = self.n, self.K
         Om, Omd = Omega, Omega_dot
-        q2, q2d = q[n:], qd[n:]
-        Q = np.array((q, qd, qdd)).reshape(6, n).T  # columns q1, q2, q1d, q2d, q1dd, q2dd
-        s, w, sd, wd, sdd, wdd = (self._Pin @ Q).T  # fields at the inertia points (seed Eqs. 4, 14)
-        GQ = (self._Gin2 @ Q[:, 1:4:2]).reshape(K + 1, n, 2)  # int_0^x phi' phi'^T times q2, q2d
-        Gq = GQ[:, :, 0]
-        g, g_half_dot, g_dd = (Gq @ Q[:, 1::2]).T  # q2.G.q2, q2.G.q2d, q2.G.q2dd
-        X = self._Xin + s - 0.5 * g  # r + x + w1 with w1 = s - 1/2 int w2'^2 (seed Eq. 7)
-        # absolute acceleration in rotating components: J qdd + Jdot qd + 2 Om S v + Omd S p - Om^2 p
         Om2 = Om * Om
-        ax = sdd - g_dd - GQ[:, :, 1] @ q2d - 2.0 * Om * wd - Omd * w - Om2 * X
-        ay = wdd + 2.0 * Om * (sd - g_half_dot) + Omd * X - Om2 * w
+        q1, q2, q1d, q2d, q1dd, q2dd = q[:n], q[n:], qd[:n], qd[n:], qdd[:n], qdd[n:]
+        GQ = (self._Gin2 @ np.array((q2, q2d)).T).reshape(K + 1, n, 2)  # int_0^x phi' phi'^T (q2, q2d)
+        Gq = GQ[:, :, 0]
+        # columns: a_x, a_y (without the r + x parts, added below as constants) and v_Bx, v_By
+        Om_q2, Om_q1 = Om * q2, Om * q1
+        lin = np.array((q1dd - 2.0 * Om * q2d - Omd * q2 - Om * Om_q1, q2dd + 2.0 * Om * q1d + Omd * q1 - Om * Om_q2,
+                        q1d - Om_q2, q2d + Om_q1)).T
+        geo = np.array((0.5 * Om * Om_q2 - q2dd, -2.0 * Om * q2d - 0.5 * Omd * q2, -q2d, -0.5 * Om_q2)).T
+        Y = self._Pin @ lin + Gq @ geo  # (K+1, 4)
         mu = self._mu_in
-        max_ = mu * ax
-        FF = self._Pin.T @ np.array((max_, mu * ay)).T  # (n, 2)
-        F1 = FF[:, 0]
-        F2 = FF[:, 1] - Gq.T @ max_
+        max_ = mu * (Y[:, 0] - GQ[:, :, 1] @ q2d)
+        FF = self._Pin.T @ np.array((max_, mu * Y[:, 1])).T
+        # constant-position parts: -Om^2 (r + x) in a_x, Omd (r + x) in a_y; the former through -(G q2)^T
+        # gives the centrifugal stiffening Om^2 K_cf q2 (K_cf = sum mu (r + x) G)
+        F1 = FF[:, 0] - Om2 * self._b_rx
+        F2 = FF[:, 1] + Omd * self._b_rx - Gq.T @ max_ + Om2 * (self._K_cf @ q2)
 
         if self._MU != 0.0:
             U, MU, Mw = self._U, self._MU, self._Mw
-            d, dd = (self.D @ Q[:, 1:4:2]).T  # w2', d/dt w2' at the pipe points
-            vBx = sd[:K] - g_half_dot[:K] - Om * w[:K]  # absolute pipe velocity, seed Eq. 4
-            vBy = wd[:K] + Om * X[:K]
+            d, dd = (self.D @ np.array((q2, q2d)).T).T  # w2', d/dt w2' at the pipe points
+            vBx = Y[:K, 2]
+            vBy = Y[:K, 3] + Om * self._Xin[:K]
+            d2 = d * d
             a1 = Mw * (d * (dd + Om))
             # fluid relative-velocity terms of T_f (seed Eq. 5), its quartic U^2 term and W_c (Eq. 12)
-            PF = self.P.T @ np.array((a1, Mw * (dd + Om * (1.0 - 0.5 * d * d)))).T
+            PF = self.P.T @ np.array((a1, Mw * (dd - (0.5 * Om) * d2))).T
             F1 = F1 - U * PF[:, 0]
-            F2 = F2 + U * (Gq[:K].T @ a1 + PF[:, 1]) + self.D.T @ (Mw * (U * (d * vBx - vBy)
-                                                                        - U * U * (d + 0.5 * d**3)))
-            # discharge at the free end (seed Eq. 13): -M U (v_end + U w2') . delta r(L)
-            end_y = MU * (wd[K] + U * (self.D_tip @ q2) + (Om * X[K] if self._absolute_end else 0.0))
-            F2 = F2 + end_y * self.P_tip
+            F2 = F2 + U * (Gq[:K].T @ a1 + PF[:, 1] + Om * self._P_Mw) + self.D.T @ (
+                Mw * (U * (d * vBx - vBy) - (U * U) * (d + 0.5 * d2 * d)))
+            # discharge at the free end (seed Eq. 13): -M U (v_end + U w2') . delta p(L)
+            dL = self.D_tip @ q2
             if self._absolute_end:
-                end_x = MU * (sd[K] - g_half_dot[K] - Om * w[K])
+                end_x = MU * Y[K, 2]
                 F1 = F1 + end_x * self.P_tip
-                F2 = F2 - end_x * Gq[K]
+                F2 = F2 + (MU * (Y[K, 3] + Om * self._Xin[K] + U * dL)) * self.P_tip - end_x * Gq[K]
+            else:
+                F2 = F2 + (MU * (self.P_tip @ q2d + U * dL)) * self.P_tip
 
         F = np.concatenate((F1, F2)) + self.K_elastic @ q
-        if self.params.damping_beta:
+        if self._has_damping:
             F = F + self._K_damp @ qd
         if v_a is not None:
             F = F + self.K_pea @ v_a
