@@ -54,7 +54,7 @@ class ControllerSlave(GuardedSlave):
             what = "stretch s" if coord.startswith("q1") else "lateral deflection w2"
             used = "" if self.feedthrough else " (not used by this controller)"
             ports.append(Port(name, "Real", "input", "continuous", unit="m/s" if rate else "m", start=0.0,
-                              low=None, group="Inputs", description=(
+                              group="Inputs", description=(
                                   f"{'Rate of the p' if rate else 'P'}lant's generalised coordinate "
                                   f"{name.replace('_dot', '')} of the {what}; connect RotatingPipe.{name}{used}")))
         deps = tuple(inputs) if self.feedthrough else ()
@@ -68,6 +68,8 @@ class ControllerSlave(GuardedSlave):
                                      tunable=("v_max",), group="Nominal plant parameters",
                                      overrides={"piezo_length": dict(low=0.0, low_open=True)})
             for p in ports:
+                if p.name == "piezo_length":
+                    p.description = f"Length of the piezo patch the controller acts through; accepted: {p.range_text()}"
                 if p.group == "Nominal plant parameters":
                     p.description = f"Nominal plant: {p.description}"
         ports += self.gain_ports()

@@ -87,12 +87,23 @@ class Integrator:
                 f"deflection larger than the pipe at t = {self.t:.6g} s: tip_lateral = {lat:.4g} m, "
                 f"tip_axial = {ax:.4g} m, L = {L:g} m")
 
+    _STATE = ("t", "q", "qd", "qdd", "v_a")
+
     def get_state(self) -> dict:
-        return copy.deepcopy({"t": self.t, "q": self.q, "qd": self.qd, "qdd": self.qdd, "v_a": self.v_a})
+        """Deep copy of everything a continuation depends on (restoring it gives bit-identical steps)."""
+        return copy.deepcopy({k: getattr(self, k) for k in self._STATE})
 
     def set_state(self, state: dict) -> None:
-        s = copy.deepcopy(state)
-        self.t, self.q, self.qd, self.qdd, self.v_a = s["t"], s["q"], s["qd"], s["qdd"], s["v_a"]
+        for k, v in copy.deepcopy(state).items():
+            if k not in self._STATE:
+                raise InputError(f"unknown integrator state entry {k!r}; accepted: {', '.join(self._STATE)}")
+            setattr(self, k, v)
+
+    def continue_on(self, model: PipeModel) -> None:
+        """Carry the current motion over to a rebuilt model (e.g. after a tunable parameter changed):
+        keep t, q, qd and the held voltages, and make qdd consistent with the new model."""
+        self.model = model
+        self.qdd = self._consistent_acceleration(self.v_a)
 
 
 class NewmarkIntegrator(Integrator):
@@ -116,8 +127,13 @@ class NewmarkIntegrator(Integrator):
         self.max_iter = max_iter
         self._damping_part = None  # gamma h C + beta h^2 K of the last exact tangent
         self._tangent_h = None
+        self._STATE = Integrator._STATE + ("_damping_part", "_tangent_h")
         self.newton_iterations = 0  # totals, for diagnostics
         self.tangent_updates = 0
+
+    def continue_on(self, model: PipeModel) -> None:
+        super().continue_on(model)
+        self._damping_part = None  # the tangent belongs to the old model
 
     def _refresh_tangent(self, q, qd, a, hub, v, h):
         T = self.model.newmark_tangent(q, qd, a, hub.Omega, hub.Omega_dot, v, self.beta * h * h, self.gamma * h)

@@ -165,3 +165,43 @@ PLANT_COMPARED = PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD + VS + ["tip_lateral", "tip_
 
 def remove_tree(path):
     shutil.rmtree(path, ignore_errors=True)
+
+
+# -- closed loop ------------------------------------------------------------------------------------------
+SEED_CASES = [(1.0, 0.5), (1.0, 1.0), (2.0, 0.5), (2.0, 1.0)]  # (omega rad/s, U m/s), spin-up in 8 s
+
+
+def closed_loop(plant_fmu: str, controller_fmu: str, omega: float, U: float, stop_time: float = 20.0,
+                step: float = 1e-3, record_every: int = 10, plant_parameters: dict | None = None) -> dict:
+    """Plant + controller FMUs stepped by hand with FMU2Slave (Gauss-Seidel: plant outputs -> controller
+    inputs -> controller v_a -> plant inputs, then both step). Returns the recorded time series."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        plant = Instance(Path(plant_fmu), "plant", unzip_dir=extract(plant_fmu, unzipdir=f"{tmp}/p"))
+        ctrl = Instance(Path(controller_fmu), "controller", unzip_dir=extract(controller_fmu, unzipdir=f"{tmp}/c"))
+        plant.initialize(omega=omega, U=U, **(plant_parameters or {}))
+        ctrl.initialize()
+        names = PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD
+        pvr = [plant.vr(n) for n in names]
+        cvr = [ctrl.vr(n) for n in names]
+        pva, cva = [plant.vr(n) for n in VA], [ctrl.vr(n) for n in VA]
+        tip = plant.vr("tip_lateral")
+        pf, cf = plant.fmu, ctrl.fmu
+        n_steps = int(round(stop_time / step))
+        t_rec, tip_rec, v_rec = [], [], []
+        for k in range(n_steps + 1):
+            cf.setReal(cvr, pf.getReal(pvr))
+            v = cf.getReal(cva)
+            if k % record_every == 0:
+                t_rec.append(k * step)
+                tip_rec.append(pf.getReal([tip])[0])
+                v_rec.append(v)
+            if k == n_steps:
+                break
+            pf.setReal(pva, v)
+            pf.doStep(k * step, step)
+            cf.doStep(k * step, step)
+        plant.close()
+        ctrl.close()
+    return {"time": np.array(t_rec), "tip_lateral": np.array(tip_rec), "v_a": np.array(v_rec)}

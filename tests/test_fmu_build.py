@@ -46,7 +46,6 @@ def test_model_description_is_valid_against_the_fmi2_schema(fmus, model):
 def test_units_descriptions_initials_and_structure(fmus, model):
     md = read_model_description(str(fmus[model]))
     units = {u.name for u in md.unitDefinitions}
-    index = {v.name: k for k, v in enumerate(md.modelVariables)}
     for v in md.modelVariables:
         assert v.description, v.name
         if v.type == "Real":
@@ -60,7 +59,7 @@ def test_units_descriptions_initials_and_structure(fmus, model):
     assert (de.startTime, de.stopTime, de.stepSize) == ("0.0", "20.0", "0.001")
     cs = md.coSimulation
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
-    assert md.description and index  # the model's own description
+    assert md.description  # the model's own description
     assert next(v for v in md.modelVariables if v.name == "fmu_code").variability == "constant"
 
 
@@ -173,3 +172,75 @@ def test_rewrite_imports_prefixes_only_the_bundled_packages():
     assert "    from pipecosim_abc.pythonfmu import Fmi2Slave\n" in out
     assert "import numpy as np\n" in out and "from . import errors\n" in out
     compile(out, "x", "exec")
+
+
+C_IMPORTER = r"""
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi2Functions.h"
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...) {
+    va_list ap; va_start(ap, m); printf("log %d: ", s); vprintf(m, ap); printf("\n"); va_end(ap);
+}
+#define GET(name) fmi2##name##TYPE* name = (fmi2##name##TYPE*)dlsym(h, "fmi2" #name)
+int main(int argc, char** argv) {
+    void* h = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!h) { printf("dlopen: %s\n", dlerror()); return 1; }
+    GET(Instantiate); GET(SetupExperiment); GET(EnterInitializationMode); GET(ExitInitializationMode);
+    GET(DoStep); GET(GetReal); GET(SetReal); GET(FreeInstance); GET(Terminate);
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = Instantiate("c", fmi2CoSimulation, argv[2], argv[3], &cb, fmi2False, fmi2False);
+    if (!c) { printf("instantiate failed\n"); return 1; }
+    SetupExperiment(c, fmi2False, 0, 0.0, fmi2False, 0);
+    EnterInitializationMode(c);
+    ExitInitializationMode(c);
+    fmi2ValueReference tip = atoi(argv[4]), va = atoi(argv[5]);
+    double v = 1e9;
+    printf("setReal status %d\n", SetReal(c, &va, 1, &v));
+    for (int k = 0; k < 100; k++) DoStep(c, k * 1e-3, 1e-3, fmi2True);
+    double x;
+    GetReal(c, &tip, 1, &x);
+    printf("tip %.17g\n", x);
+    printf("doStep status %d\n", DoStep(c, 0.1, 0.0, fmi2True));
+    Terminate(c);
+    FreeInstance(c);
+    return 0;
+}
+"""
+
+
+def test_fmu_runs_in_a_c_importer(fmus, tmp_path):
+    """A plain C process (no Python in it): the shim loads libpython, errors come back as fmi2Error (3)."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler to build the test importer")
+    (tmp_path / "host.c").write_text(C_IMPORTER)
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([cc, f"-I{include}", str(tmp_path / "host.c"), "-o", str(tmp_path / "host"), "-ldl"], check=True)
+    fmu = fmus["RotatingPipe"]
+    unzip = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / "fmu")))
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    site = [p for p in sys.path if p.endswith("site-packages")]
+    env = dict(os.environ, PYTHONPATH=":".join(site))  # numpy and scipy for the embedded interpreter
+    for _ in range(3):  # the exit (interpreter, pythonfmu and OpenBLAS teardown) must be clean every time
+        proc = subprocess.run([str(tmp_path / "host"), str(unzip / "binaries" / "linux64" / "RotatingPipe.so"),
+                               md.guid, (unzip / "resources").as_uri(), str(vr["tip_lateral"]), str(vr["v_a[1]"])],
+                              capture_output=True, text=True, timeout=120, env=env)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "setReal status 3" in lines and "doStep status 3" in lines
+    assert any("'v_a[1]' = 1000000000.0 V is not accepted" in line for line in lines)
+    from fmu_support import PurePlant
+
+    pure = PurePlant()
+    for _ in range(100):
+        pure.step(1e-3, [0.0, 0.0])
+    tip = float(next(line for line in lines if line.startswith("tip ")).split()[1])
+    assert tip == pure.model.tip_lateral(pure.integ.q)

@@ -151,8 +151,7 @@ def test_each_fmu_uses_its_own_bundled_code(fmu_versions):
     out = json.loads(proc.stdout.strip().splitlines()[-1])
 
     def code_package(fmu):
-        start = next(v.start for v in read_model_description(str(fmu)).modelVariables if v.name == "fmu_code")
-        return start
+        return next(v.start for v in read_model_description(str(fmu)).modelVariables if v.name == "fmu_code")
 
     # each of our FMUs reports the code marker of the source it was built from and its own package
     assert out["plant_a_code"] == code_package(fmu_versions["plant_a"]) and "pipe-cosim 0.1.0 [" in out["plant_a_code"]
@@ -165,8 +164,7 @@ def test_each_fmu_uses_its_own_bundled_code(fmu_versions):
     assert out["plant_shared_code"] == out["plant_a_code"]
     # the foreign FMU got its own fmu_plant and pythonfmu, before and after ours were loaded
     assert out["foreign_marker_first"] == 42.0 and out["foreign_marker_last"] == 42.0
-    foreign_dir_hint = "resources"
-    assert foreign_dir_hint in out["fmu_plant_module"] and "pipecosim_" not in out["fmu_plant_module"]
+    assert "/resources/fmu_plant/" in out["fmu_plant_module"] and "pipecosim_" not in out["fmu_plant_module"]
     assert "pipecosim_" not in out["pythonfmu_module"]
     # and both versions of our plant computed exactly what the pure code computes
     pure = PurePlant(PlantParameters())

@@ -36,14 +36,20 @@ _NAMESPACES: list = []
 
 
 def keep_namespace(namespace: dict) -> None:
-    """Hold one more reference to an FMU entry module's namespace, once per execution of that module.
+    """Give an FMU entry module's namespace one more reference, once per execution of that module.
 
-    pythonfmu 0.7.0's loader (``findClass`` in its PySlaveInstance.cpp) re-executes the entry module in
-    its own namespace on every fmi2Instantiate and then ``Py_DECREF``s that namespace, which it only
-    borrowed (``PyModule_GetDict``). Without this the dict is freed after an instantiation or two and the
-    next one crashes the importing process. The generated entry module calls this on every execution.
+    pythonfmu 0.7.0's loader (``findClass`` in its PySlaveInstance.cpp) re-executes the entry module on
+    every fmi2Instantiate and then ``Py_DECREF``s the module's namespace, which it only borrowed
+    (``PyModule_GetDict``). Without a compensating reference the dict is freed after an instantiation or
+    two and the next one crashes the importing process. The reference is leaked on purpose: one held by
+    a Python object would be released at interpreter shutdown, one time too many (a double free).
     """
-    _NAMESPACES.append(namespace)
+    try:
+        import ctypes
+
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
+    except Exception:  # no C API through ctypes: hold it (safe until interpreter shutdown)
+        _NAMESPACES.append(namespace)
 
 
 class GuardedSlave(Fmi2Slave):

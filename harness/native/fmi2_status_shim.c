@@ -11,8 +11,8 @@
  * Also: the importer's loggingOn is honoured here (pythonfmu always logs to the shim; messages of
  * status fmi2Error and fmi2Fatal always reach the importer, the others only with logging on), '%' in
  * messages is escaped, a serialized state is checked for the FMU's own header before pythonfmu sees
- * it, fmi2GetFMUstate frees a state it is asked to overwrite, and libpython is loaded on demand when
- * the importing process is not a Python process.
+ * it, fmi2GetFMUstate frees a state it is asked to overwrite, and libpython is loaded and the interpreter
+ * started (never finalized) when the importing process is not a Python process.
  *
  * Process exit: pythonfmu 0.7.0 keeps its interpreter guard in a static std::shared_ptr and resets it
  * again from an __attribute__((destructor)), which runs after the static destructors at exit: a
@@ -75,10 +75,24 @@ static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
 static void load_python(void)
 {
     /* pythonfmu's library needs the Python C API in the process; a C importer may not have it. */
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) return;
-    const char* candidates[3] = { getenv("PIPECOSIM_LIBPYTHON"), PIPECOSIM_LIBPYTHON_PATH, PIPECOSIM_LIBPYTHON };
-    for (int i = 0; i < 3; i++) {
-        if (candidates[i] != NULL && candidates[i][0] != '\0' && dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL)) return;
+    void* initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (initialized == NULL) {
+        const char* candidates[3] = { getenv("PIPECOSIM_LIBPYTHON"), PIPECOSIM_LIBPYTHON_PATH, PIPECOSIM_LIBPYTHON };
+        for (int i = 0; i < 3 && initialized == NULL; i++) {
+            if (candidates[i] != NULL && candidates[i][0] != '\0' && dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL))
+                initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+        }
+        if (initialized == NULL) return; /* dlopen of pythonfmu's library will say what is missing */
+    }
+    /* Start the interpreter here, once, if nobody has: pythonfmu would otherwise start it on its own thread
+     * and finalize it at exit, after numpy's and OpenBLAS's exit handlers have run (a crash at exit). The
+     * interpreter started here is never finalized; the GIL is released for PyGILState_Ensure. */
+    int (*is_initialized)(void) = (int (*)(void))initialized;
+    void (*initialize_ex)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "Py_InitializeEx");
+    void* (*save_thread)(void) = (void* (*)(void))dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+    if (!is_initialized() && initialize_ex != NULL && save_thread != NULL) {
+        initialize_ex(0); /* 0: leave the importer's signal handlers alone */
+        save_thread();
     }
 }
 
