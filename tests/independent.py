@@ -279,3 +279,60 @@ def static_lateral_bvp(L, EI, mu, Omega, r, m_tip, MU2, q0, P, tol=1e-10):
     if not sol.success:
         raise RuntimeError(sol.message)
     return float(sol.sol(L)[0])
+
+
+# ------------------------------------------------------------------------------------------------
+# Spin-up transient of a rotating cantilever (Kane, Ryan & Banerjee 1987; Yoo, Ryan & Scott 1995),
+# linear chordwise model with geometric (centrifugal) stiffening and the Euler load of the hub:
+#
+#   mu w_tt + EI w'''' - (T(x, t) w')' - mu Omega^2 w = -mu Omega_dot (r + x),
+#   T = mu Omega^2 [r (L - x) + (L^2 - x^2) / 2],   w(0) = w'(0) = 0, w''(L) = w'''(L) = 0,
+#
+# in the exact cantilever modes psi_k (cos/cosh form, int_0^L psi_k^2 = L) and integrated by solve_ivp.
+# Inextensible and linear: the model's axial stretch, its Coriolis coupling and the foreshortening
+# nonlinearity are absent, so agreement is expected to O(w^2 / L^2) and O(Omega^2 mu L^2 / EA).
+# ------------------------------------------------------------------------------------------------
+
+
+def cantilever_mode(lam: float, x: np.ndarray, L: float, order: int = 0) -> np.ndarray:
+    """Exact clamped-free mode shape (or its derivative) with int_0^L psi^2 dx = L."""
+    s = (math.sinh(lam) - math.sin(lam)) / (math.cosh(lam) + math.cos(lam))
+    z = lam * x / L
+    c = (lam / L) ** order
+    funcs = {0: (np.cosh, np.cos, np.sinh, np.sin), 1: (np.sinh, lambda v: -np.sin(v), np.cosh, np.cos),
+             2: (np.cosh, lambda v: -np.cos(v), np.sinh, lambda v: -np.sin(v))}[order]
+    ch, co, sh, si = funcs
+    return c * ((ch(z) - co(z)) - s * (sh(z) - si(z)))
+
+
+def spinup_tip_history(L, EI, mu, r, omega_final, t_spinup, times, n_modes=6):
+    """Tip deflection w(L, t) at the given times for the smooth spin-up profile."""
+    lams = cantilever_lambdas(n_modes)
+    xg, wg = np.polynomial.legendre.leggauss(200)
+    x = 0.5 * L * (xg + 1.0)
+    w = 0.5 * L * wg
+    psi = np.array([cantilever_mode(l, x, L) for l in lams])
+    dpsi = np.array([cantilever_mode(l, x, L, 1) for l in lams])
+    mass = mu * (psi * w) @ psi.T
+    k_el = EI * np.diag([(l / L) ** 4 * L for l in lams])
+    tension_shape = mu * (r * (L - x) + 0.5 * (L * L - x * x))  # T / Omega^2
+    k_geo = (dpsi * (tension_shape * w)) @ dpsi.T - mass
+    load_shape = -mu * (psi * ((r + x) * w)).sum(axis=1)  # times Omega_dot
+    tip = np.array([cantilever_mode(l, np.array([L]), L)[0] for l in lams])
+    minv = np.linalg.inv(mass)
+
+    def hub(t):
+        if t >= t_spinup:
+            return omega_final, 0.0
+        a = 2.0 * math.pi * t / t_spinup
+        return (omega_final * (t / t_spinup - math.sin(a) / (2.0 * math.pi)),
+                omega_final / t_spinup * (1.0 - math.cos(a)))
+
+    def rhs(t, y):
+        eta, deta = y[:n_modes], y[n_modes:]
+        om, omd = hub(t)
+        return np.concatenate([deta, minv @ (omd * load_shape - (k_el + om * om * k_geo) @ eta)])
+
+    sol = solve_ivp(rhs, (0.0, float(times[-1])), np.zeros(2 * n_modes), method="DOP853", t_eval=times,
+                    rtol=1e-10, atol=1e-13, max_step=t_spinup / 50)
+    return tip @ sol.y[:n_modes]
