@@ -164,17 +164,21 @@ class ControlLaw:
         return dt
 
     def _inputs(self, q, qd):
+        """(q, qd, |e|^2) with e = [q, qd]; rejects wrong shapes and non-finite entries by name."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
         m = self.ndof
         if m is not None and (q.shape != (m,) or qd.shape != (m,)):
             _reject("q, qd", f"arrays of shapes {q.shape}, {qd.shape}", f"two vectors of {m} entries")
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            name = "q" if not np.isfinite(q).all() else "qd"
-            bad = np.asarray(q if name == "q" else qd)
-            k = int(np.flatnonzero(~np.isfinite(bad))[0])
-            _reject(f"{name}[{k + 1}]", float(bad[k]), "a finite number")
-        return q, qd
+        e2 = float(q @ q + qd @ qd)
+        if not math.isfinite(e2):  # one dot product checks both; name the first bad entry
+            for name, x in (("q", q), ("qd", qd)):
+                bad = np.flatnonzero(~np.isfinite(x))
+                if bad.size:
+                    k = int(bad[0])
+                    _reject(f"{name}[{k + 1}]", float(x[k]), "a finite number")
+            _reject("q, qd", "vectors with |[q, qd]|^2 overflowing", "finite vectors of moderate size")
+        return q, qd, e2
 
 
 class PassiveLaw(ControlLaw):
@@ -222,7 +226,7 @@ class PDLaw(_PinvLaw):
         self.kd = _diag_gain("kd", kd, self.ndof, allow_zero=True)
 
     def output(self, q, qd) -> np.ndarray:
-        q, qd = self._inputs(q, qd)
+        q, qd, _ = self._inputs(q, qd)
         return self._voltage(self.kp * q + self.kd * qd)
 
 
@@ -263,38 +267,34 @@ class AdaptiveRobustLaw(_PinvLaw):
         self.eps = self.epsilon0
 
     # -- the law ----------------------------------------------------------------------------------
-    def _regressor(self, q, qd):
-        sigma = qd + self.Lambda * q  # Eq. 22 corrected
-        e2 = float(q @ q + qd @ qd)
-        S = np.array([1.0, math.sqrt(e2), e2])  # Eq. 27, e = [q, qd]
-        return sigma, S
+    def _terms(self, q, qd):
+        """sigma (Eq. 22 corrected), |sigma|, S = [1, |e|, |e|^2] (Eq. 27, e = [q, qd]) for checked inputs."""
+        q, qd, e2 = self._inputs(q, qd)
+        sigma = qd + self.Lambda * q
+        return sigma, math.sqrt(float(sigma @ sigma)), (1.0, math.sqrt(e2), e2)
 
-    def robust_term(self, q, qd) -> np.ndarray:
-        """u0 of Eq. 25 for the current bound estimate and eps."""
-        q, qd = self._inputs(q, qd)
-        sigma, S = self._regressor(q, qd)
-        return self._u0(sigma, S)
-
-    def _u0(self, sigma, S):
-        beta = float(S @ self.mu_hat)  # Eq. 29
-        ns = math.sqrt(float(sigma @ sigma))
+    def _u0(self, sigma, ns, S):
+        mu = self.mu_hat
+        beta = mu[0] * S[0] + mu[1] * S[1] + mu[2] * S[2]  # Eq. 29: beta_hat = S mu_hat
         den = self.eps + beta * ns
         if den <= 0.0:  # sigma = 0 and eps underflowed to 0: u0 -> 0
             return np.zeros_like(sigma)
         return (-(beta * beta) / den) * sigma  # Eq. 25
 
+    def robust_term(self, q, qd) -> np.ndarray:
+        """u0 of Eq. 25 for the current bound estimate and eps."""
+        return self._u0(*self._terms(q, qd))
+
     def output(self, q, qd) -> np.ndarray:
-        q, qd = self._inputs(q, qd)
-        sigma, S = self._regressor(q, qd)
-        return self._voltage(self.K_D * sigma - self._u0(sigma, S))  # Eq. 20 with pinv
+        sigma, ns, S = self._terms(q, qd)
+        return self._voltage(self.K_D * sigma - self._u0(sigma, ns, S))  # Eq. 20 with pinv
 
     def advance(self, t_new: float, q, qd) -> None:
         dt = self._step_length(t_new)
-        q, qd = self._inputs(q, qd)
+        sigma, ns, S = self._terms(q, qd)
         if dt > 0.0:
-            sigma, S = self._regressor(q, qd)
             # Eq. 28 (sign corrected); the rate is constant for held inputs, so this is exact
-            self.mu_hat = self.mu_hat + (self.gamma * S) * (math.sqrt(float(sigma @ sigma)) * dt)
+            self.mu_hat = self.mu_hat + self.gamma * np.array(S) * (ns * dt)
         self.t = float(t_new)
         self.eps = self.epsilon0 * math.exp(-self.K_epsilon * (self.t - self.t0))  # eps' = -K_eps eps
 
@@ -321,34 +321,46 @@ def nominal_actuator_matrix(params, n_modes: int = 3) -> np.ndarray:
 #: Same numbers as fmu_controller/data/gains.json (a test keeps them equal); used when the file is
 #: not shipped next to this module (e.g. inside an FMU that bundles only the .py files).
 _BUILTIN_GAINS = {
+    "n_modes": 3,
+    "basis": "seed",
     "adaptive_robust": {
-        "K_D": {"axial": 0.05, "lateral": 0.05},
-        "Lambda": {"axial": 1.0, "lateral": 1.0},
-        "gamma": [1.0, 1.0, 1.0],
-        "epsilon0": 0.01,
-        "K_epsilon": 0.1,
-        "mu0": [0.0, 0.0, 0.0],
+        "K_D": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
+        "Lambda": {"axial": 0.00021, "lateral": [3.365817, 0.62882, 2.556015]},
+        "gamma": [2.0e-4, 6.0e-5, 2.0e-5],
+        "epsilon0": 0.5,
+        "K_epsilon": 0.05,
+        "mu0": [0.005, 0.0, 0.0],
     },
     "pd": {
-        "kp": {"axial": 0.05, "lateral": 0.05},
-        "kd": {"axial": 0.05, "lateral": 0.05},
+        "kp": {"axial": 4.1622e-07, "lateral": [14.939744, 1.092969, 2.890293]},
+        "kd": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
     },
 }
 
 
 def _expand(value, n):
-    """{"axial": a, "lateral": b} -> 2n-vector [a]*n + [b]*n; other values unchanged."""
+    """{"axial": a, "lateral": b} (a, b scalars or n-lists) -> the 2n-vector [a..., b...]."""
     if isinstance(value, dict):
-        a, b = float(value["axial"]), float(value["lateral"])
-        return np.concatenate([np.full(n, a), np.full(n, b)])
+        parts = []
+        for key in ("axial", "lateral"):
+            block = np.array(value[key], dtype=float)
+            if block.ndim == 0:
+                block = np.full(n, float(block))
+            if block.shape != (n,):
+                raise ControlLawError(f"gain block {key!r} has {block.size} entries; accepted: 1 or n = {n}")
+            parts.append(block)
+        return np.concatenate(parts)
     return np.array(value, dtype=float) if isinstance(value, list) else value
 
 
 def default_gains(n_modes: int = 3, raw: bool = False) -> dict:
-    """The tuned gains of ``fmu_controller/data/gains.json`` (one set for the seed's four cases).
+    """The tuned gains of ``fmu_controller/data/gains.json`` (one set for the seed's four cases, both
+    plant configurations).
 
     Returns ``{"adaptive_robust": {K_D, Lambda, gamma, epsilon0, K_epsilon, mu0}, "pd": {kp, kd}}``
-    with per-coordinate gains expanded to 2n-vectors (n = n_modes); ``raw=True`` returns the file as is.
+    with the per-coordinate gains as 2n-vectors ``[axial (q1), lateral (q2)]``; ``raw=True`` returns
+    the file's content as is. The gains act on the generalised coordinates of the seed basis (Eq. 43)
+    and were tuned for n = 3 (the paper's and the build's default); other n need their own gains.
     """
     try:
         data = json.loads(GAINS_FILE.read_text())
@@ -356,5 +368,10 @@ def default_gains(n_modes: int = 3, raw: bool = False) -> dict:
         data = copy.deepcopy(_BUILTIN_GAINS)
     if raw:
         return data
-    return {law: {k: _expand(v, n_modes) for k, v in data[law].items() if not k.startswith("_")}
+    if n_modes != data["n_modes"]:
+        raise ControlLawError(
+            f"n_modes = {n_modes!r} has no tuned default gains; accepted: {data['n_modes']} (the gains act on "
+            f"the seed-basis coordinates of that model) - pass K_D, Lambda, ... (or kp, kd) explicitly")
+    n = data["n_modes"]
+    return {law: {k: _expand(v, n) for k, v in data[law].items() if not k.startswith("_")}
             for law in ("adaptive_robust", "pd")}

@@ -18,6 +18,8 @@ from scipy.integrate import solve_ivp
 from .errors import DivergenceError, InputError
 from .model import PipeModel
 
+_EPS = float(np.finfo(float).eps)
+
 
 class Integrator:
     """Common interface: state (t, q, qd, qdd), ``step``, ``get_state``/``set_state`` (deep copies)."""
@@ -114,7 +116,8 @@ class NewmarkIntegrator(Integrator):
     M(q_pred) (exact, cheap, recomputed every step) plus the part gamma h C + beta h^2 K taken from an
     exact complex-step tangent that is refreshed when h changes or the iteration contracts slowly. A
     step is accepted when the estimated remaining displacement error theta/(1 - theta) |dq_k| of the
-    k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|`` (Euclidean norms),
+    k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|`` (Euclidean norms, atol = 1e-13, rtol = 1e-9), or when the
+    correction is at the round-off level of q,
     a small fraction of the step's own increment, far below the truncation error.
     """
 
@@ -163,7 +166,7 @@ class NewmarkIntegrator(Integrator):
         q_pred = self.q + h * self.qd + (0.5 - self.beta) * h * h * self.qdd
         qd_pred = self.qd + (1.0 - self.gamma) * h * self.qdd
         a = self.qdd.copy()
-        if self._damping_part is None or h != self._tangent_h:
+        if self._damping_part is None or abs(h - self._tangent_h) > 1e-9 * h:  # not on round-off changes
             self._refresh_tangent(q_pred + bh2 * a, qd_pred + gh * a, a, hub, v, h)
         tangent_inv = np.linalg.inv(model.mass_matrix(q_pred + bh2 * a) + self._damping_part)
         prev = None  # size of the previous displacement correction in this step
@@ -179,7 +182,8 @@ class NewmarkIntegrator(Integrator):
                 raise DivergenceError(f"Newton iteration produced a non-finite state in the step to t = {t1:.6g} s")
             inc = q1 - self.q
             tol = self.atol + self.rtol * math.sqrt(inc @ inc)
-            if dq <= 1e-3 * tol:
+            # below the round-off of q itself no iteration can do better (steady states)
+            if dq <= max(1e-3 * tol, 64 * _EPS * math.sqrt(q1 @ q1)):
                 break
             if prev is not None:
                 theta = dq / prev
