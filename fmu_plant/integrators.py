@@ -114,7 +114,8 @@ class NewmarkIntegrator(Integrator):
     Each step solves R(q_pred + beta h^2 a, qd_pred + gamma h a, a) = 0 for the end-of-step
     acceleration a by Newton's method. The tangent dR/da = M(q) + gamma h C + beta h^2 K is
     M(q_pred) (exact, cheap, recomputed every step) plus the part gamma h C + beta h^2 K taken from an
-    exact complex-step tangent that is refreshed when h changes or the iteration contracts slowly. A
+    exact complex-step tangent that is refreshed when h changes, when the iteration contracts slowly,
+    and after a few steps have needed a third iteration (the tangent ages as the hub speeds up). A
     step is accepted when the estimated remaining displacement error theta/(1 - theta) |dq_k| of the
     k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|`` (Euclidean norms, atol = 1e-13, rtol = 1e-9), or when the
     correction is at the round-off level of q,
@@ -130,7 +131,8 @@ class NewmarkIntegrator(Integrator):
         self.max_iter = max_iter
         self._damping_part = None  # gamma h C + beta h^2 K of the last exact tangent
         self._tangent_h = None
-        self._STATE = Integrator._STATE + ("_damping_part", "_tangent_h")
+        self._slow_steps = 0  # steps that needed three or more iterations since the last refresh
+        self._STATE = Integrator._STATE + ("_damping_part", "_tangent_h", "_slow_steps")
         self.newton_iterations = 0  # totals, for diagnostics
         self.tangent_updates = 0
 
@@ -171,7 +173,7 @@ class NewmarkIntegrator(Integrator):
         tangent_inv = np.linalg.inv(model.mass_matrix(q_pred + bh2 * a) + self._damping_part)
         prev = None  # size of the previous displacement correction in this step
         refreshed = False
-        for _ in range(self.max_iter):
+        for iteration in range(1, self.max_iter + 1):
             q1 = q_pred + bh2 * a
             r = model.residual(q1, qd_pred + gh * a, a, hub.Omega, hub.Omega_dot, v)
             da = tangent_inv @ r
@@ -197,6 +199,10 @@ class NewmarkIntegrator(Integrator):
         else:
             raise DivergenceError(f"Newton iterations did not converge in the step to t = {t1:.6g} s "
                                   f"(last correction {dq:.3g} m, tolerance {tol:.3g} m)")
+        if iteration >= 3:  # the C, K part of the tangent has aged (hub speed, deflection): refresh soon
+            self._slow_steps += 1
+            if self._slow_steps >= 8:
+                self._damping_part, self._slow_steps = None, 0
         self.t = t1
         self.q = q_pred + bh2 * a
         self.qd = qd_pred + gh * a

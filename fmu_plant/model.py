@@ -107,6 +107,9 @@ class PipeModel:
         self._b_rx = self._muPin.T @ self._Xin  # sum mu phi (r + x)
         self._K_cf = np.einsum("k,k,kab->ab", self._mu_in, self._Xin, self._Gin)  # sum mu (r + x) G
         self._P_Mw = self.P.T @ self._Mw  # int M_f phi
+        self._PinT = np.ascontiguousarray(self._Pin.T)
+        self._PT = np.ascontiguousarray(self.P.T)
+        self._DT = np.ascontiguousarray(self.D.T)
         self.mass_per_length = mu
 
         # -- linear elastic stiffness (seed Eqs. 8, 10)
@@ -161,51 +164,52 @@ class PipeModel:
         - v_B = J qd + Om S p (seed Eq. 4), the absolute pipe velocity used by the fluid terms.
         """
         n, K = self.n, self.K
+        dot = np.dot  # a little faster than @ on these small arrays
         Om, Omd = Omega, Omega_dot
         Om2 = Om * Om
         q1, q2, q1d, q2d, q1dd, q2dd = q[:n], q[n:], qd[:n], qd[n:], qdd[:n], qdd[n:]
-        GQ = (self._Gin2 @ np.array((q2, q2d)).T).reshape(K + 1, n, 2)  # int_0^x phi' phi'^T (q2, q2d)
+        GQ = dot(self._Gin2, np.array((q2, q2d)).T).reshape(K + 1, n, 2)  # int_0^x phi' phi'^T (q2, q2d)
         Gq = GQ[:, :, 0]
         # columns: a_x, a_y (without the r + x parts, added below as constants) and v_Bx, v_By
         Om_q2, Om_q1 = Om * q2, Om * q1
         lin = np.array((q1dd - 2.0 * Om * q2d - Omd * q2 - Om * Om_q1, q2dd + 2.0 * Om * q1d + Omd * q1 - Om * Om_q2,
                         q1d - Om_q2, q2d + Om_q1)).T
         geo = np.array((0.5 * Om * Om_q2 - q2dd, -2.0 * Om * q2d - 0.5 * Omd * q2, -q2d, -0.5 * Om_q2)).T
-        Y = self._Pin @ lin + Gq @ geo  # (K+1, 4)
+        Y = dot(self._Pin, lin) + dot(Gq, geo)  # (K+1, 4)
         mu = self._mu_in
-        max_ = mu * (Y[:, 0] - GQ[:, :, 1] @ q2d)
-        FF = self._Pin.T @ np.array((max_, mu * Y[:, 1])).T
+        max_ = mu * (Y[:, 0] - dot(GQ[:, :, 1], q2d))
+        FF = dot(self._PinT, np.array((max_, mu * Y[:, 1])).T)
         # constant-position parts: -Om^2 (r + x) in a_x, Omd (r + x) in a_y; the former through -(G q2)^T
         # gives the centrifugal stiffening Om^2 K_cf q2 (K_cf = sum mu (r + x) G)
         F1 = FF[:, 0] - Om2 * self._b_rx
-        F2 = FF[:, 1] + Omd * self._b_rx - Gq.T @ max_ + Om2 * (self._K_cf @ q2)
+        F2 = FF[:, 1] + Omd * self._b_rx - dot(max_, Gq) + Om2 * dot(self._K_cf, q2)
 
         if self._MU != 0.0:
             U, MU, Mw = self._U, self._MU, self._Mw
-            d, dd = (self.D @ np.array((q2, q2d)).T).T  # w2', d/dt w2' at the pipe points
+            d, dd = dot(self.D, np.array((q2, q2d)).T).T  # w2', d/dt w2' at the pipe points
             vBx = Y[:K, 2]
             vBy = Y[:K, 3] + Om * self._Xin[:K]
             d2 = d * d
             a1 = Mw * (d * (dd + Om))
             # fluid relative-velocity terms of T_f (seed Eq. 5), its quartic U^2 term and W_c (Eq. 12)
-            PF = self.P.T @ np.array((a1, Mw * (dd - (0.5 * Om) * d2))).T
+            PF = dot(self._PT, np.array((a1, Mw * (dd - (0.5 * Om) * d2))).T)
             F1 = F1 - U * PF[:, 0]
-            F2 = F2 + U * (Gq[:K].T @ a1 + PF[:, 1] + Om * self._P_Mw) + self.D.T @ (
+            F2 = F2 + U * (dot(a1, Gq[:K]) + PF[:, 1] + Om * self._P_Mw) + dot(self._DT,
                 Mw * (U * (d * vBx - vBy) - (U * U) * (d + 0.5 * d2 * d)))
             # discharge at the free end (seed Eq. 13): -M U (v_end + U w2') . delta p(L)
-            dL = self.D_tip @ q2
+            dL = dot(self.D_tip, q2)
             if self._absolute_end:
                 end_x = MU * Y[K, 2]
                 F1 = F1 + end_x * self.P_tip
                 F2 = F2 + (MU * (Y[K, 3] + Om * self._Xin[K] + U * dL)) * self.P_tip - end_x * Gq[K]
             else:
-                F2 = F2 + (MU * (self.P_tip @ q2d + U * dL)) * self.P_tip
+                F2 = F2 + (MU * (dot(self.P_tip, q2d) + U * dL)) * self.P_tip
 
-        F = np.concatenate((F1, F2)) + self.K_elastic @ q
+        F = np.concatenate((F1, F2)) + dot(self.K_elastic, q)
         if self._has_damping:
-            F = F + self._K_damp @ qd
+            F = F + dot(self._K_damp, qd)
         if v_a is not None:
-            F = F + self.K_pea @ v_a
+            F = F + dot(self.K_pea, v_a)
         return F
 
     # ------------------------------------------------------------------------------------------

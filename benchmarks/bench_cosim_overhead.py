@@ -1,0 +1,109 @@
+"""FMI overhead of the co-simulation: one seed case (20 s at a 1 ms step) co-simulated through the FMPy harness
+and run monolithically (harness/monolithic.py, same integrator, same step, same coupling), in turns in one
+process; prints the wall times and their ratio (target: co-simulation / monolithic <= 1.25). Then times the
+whole default ``pipe-cosim run`` (all scenarios, figures and report) in a subprocess.
+
+    python benchmarks/bench_cosim_overhead.py [--rounds 3] [--stop 20] [--case appendix-w1-u0.5-ar]
+                                               [--skip-default-run]
+
+Both sides record every 10 ms, as ``pipe-cosim run`` does. "total" includes loading and initialising the FMUs
+(co-simulation) or building the model (monolithic); "loop" is the stepping alone.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fmu_controller.laws import AdaptiveRobustLaw, nominal_actuator_matrix
+from fmu_plant import PipeModel, PlantParameters
+from harness.build import build_fmus
+from harness.fmi import FMUInstance
+from harness.master import MasterAlgorithm
+from harness.monolithic import run_monolithic
+from harness.recorder import Recorder
+from harness.scenarios import load
+from harness.system import System
+
+TARGET = 1.25
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def cosim(fmu_dir: Path, scenario, stop: float):
+    t0 = time.perf_counter()
+    plant = FMUInstance(fmu_dir / f"{scenario.plant}.fmu", "plant")
+    ctrl = FMUInstance(fmu_dir / f"{scenario.controller}.fmu", "controller")
+    system = System([plant, ctrl])
+    system.check()
+    master = MasterAlgorithm(system, scenario.step, scenario.master)
+    rec = Recorder([(plant, plant.names("output") + plant.names("input"))], capacity=int(stop / 0.01) + 2)
+    master.initialize(system.resolve_settings(scenario.settings()), stop)
+    t1 = time.perf_counter()
+    master.run(stop, rec, scenario.output_interval)
+    t2 = time.perf_counter()
+    plant.close()
+    ctrl.close()
+    return t2 - t0, t2 - t1, rec.series()["tip_lateral"]
+
+
+def monolithic(scenario, stop: float):
+    t0 = time.perf_counter()
+    params = PlantParameters().replace(**scenario.parameters)
+    model = PipeModel(params, 3)
+    law = AdaptiveRobustLaw(nominal_actuator_matrix(PlantParameters(), 3), params.v_max)
+    t1 = time.perf_counter()
+    out = run_monolithic(None, law, stop_time=stop, step=scenario.step, output_interval=scenario.output_interval,
+                         model=model)
+    t2 = time.perf_counter()
+    return t2 - t0, t2 - t1, out["tip_lateral"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--stop", type=float, default=20.0)
+    ap.add_argument("--case", default="appendix-w1-u0.5-ar")
+    ap.add_argument("--skip-default-run", action="store_true")
+    args = ap.parse_args(argv)
+
+    scenario = load()[args.case]
+    with tempfile.TemporaryDirectory(prefix="bench-cosim-") as tmp:
+        fmu_dir = Path(tmp) / "fmus"
+        build_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
+        co, mono = [], []
+        for k in range(args.rounds):  # in turns, so drifts of the machine hit both alike
+            mono.append(monolithic(scenario, args.stop))
+            co.append(cosim(fmu_dir, scenario, args.stop))
+            print(f"round {k + 1}: co-simulation {co[-1][0]:.2f} s (loop {co[-1][1]:.2f} s), "
+                  f"monolithic {mono[-1][0]:.2f} s (loop {mono[-1][1]:.2f} s)")
+        diff = np.abs(co[-1][2] - mono[-1][2]).max() / np.abs(mono[-1][2]).max()
+        ct, ml = statistics.median(c[0] for c in co), statistics.median(m[0] for m in mono)
+        cl, mll = statistics.median(c[1] for c in co), statistics.median(m[1] for m in mono)
+        print(f"case {args.case}: {args.stop:g} s at {scenario.step * 1e3:g} ms, {args.rounds} rounds (medians)")
+        print(f"  co-simulation  total {ct:.2f} s  loop {cl:.2f} s")
+        print(f"  monolithic     total {ml:.2f} s  loop {mll:.2f} s")
+        print(f"  ratio co-simulation / monolithic: total {ct / ml:.3f}, loop {cl / mll:.3f} "
+              f"(target <= {TARGET}: {'met' if ct / ml <= TARGET else 'missed'})")
+        print(f"  max |tip_lateral difference| / peak: {diff:.2e} (same coupling: round-off)")
+    if not args.skip_default_run:
+        with tempfile.TemporaryDirectory(prefix="bench-run-") as tmp:
+            cmd = [sys.executable, "-m", "harness", "run", "--no-progress", "--out", str(Path(tmp) / "results"),
+                   "--fmu-dir", str(Path(tmp) / "dist")]
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            print(f"default `pipe-cosim run` (FMUs built first, all scenarios, figures, report): {wall:.1f} s wall, "
+                  f"exit status {proc.returncode}")
+            if proc.returncode:
+                print(proc.stderr[-2000:])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
