@@ -448,6 +448,16 @@ def _validate(path: Path) -> list[str]:
 
 def run_build(args) -> int:
     """The ``build`` sub-command."""
+    from fmu_controller.laws import ControlLawError, default_gains
+
+    wanted = args.model or list(MODELS)
+    if {"AdaptiveRobustController", "PDController"} & set(wanted):
+        try:  # checked before anything is built: the gains are tuned per mode count
+            default_gains(args.modes)
+        except ControlLawError as exc:
+            print(f"pipe-cosim build: error: {exc}; the plant and PassiveController build for any n "
+                  f"(--model RotatingPipe --model PassiveController)", file=sys.stderr)
+            return 2
     try:
         paths = build_fmus(args.out, args.modes, args.model or None, compiler=args.cc)
     except BuildError as exc:

@@ -1,0 +1,12 @@
+"""`pipe-cosim build` argument errors: clear message and exit status 2, no traceback, nothing built."""
+import subprocess
+import sys
+
+
+def test_controllers_without_tuned_gains_for_this_mode_count(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "harness", "build", "--modes", "4", "--out", str(tmp_path)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2
+    assert "no tuned default gains" in res.stderr and "--model RotatingPipe" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not list(tmp_path.glob("*.fmu"))
