@@ -44,12 +44,12 @@ def cosim(fmu_dir: Path, scenario, stop: float):
     master = MasterAlgorithm(system, scenario.step, scenario.master)
     rec = Recorder([(plant, plant.names("output") + plant.names("input"))], capacity=int(stop / 0.01) + 2)
     master.initialize(system.resolve_settings(scenario.settings()), stop)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     master.run(stop, rec, scenario.output_interval)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     plant.close()
     ctrl.close()
-    return t2 - t0, t2 - t1, rec.series()["tip_lateral"]
+    return t2 - t0, t2 - t1, rec.series()["tip_lateral"], c2 - c1
 
 
 def monolithic(scenario, stop: float):
@@ -57,11 +57,11 @@ def monolithic(scenario, stop: float):
     params = PlantParameters().replace(**scenario.parameters)
     model = PipeModel(params, 3)
     law = AdaptiveRobustLaw(nominal_actuator_matrix(PlantParameters(), 3), params.v_max)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     out = run_monolithic(None, law, stop_time=stop, step=scenario.step, output_interval=scenario.output_interval,
                          model=model)
-    t2 = time.perf_counter()
-    return t2 - t0, t2 - t1, out["tip_lateral"]
+    t2, c2 = time.perf_counter(), time.process_time()
+    return t2 - t0, t2 - t1, out["tip_lateral"], c2 - c1
 
 
 def main(argv=None) -> int:
@@ -90,6 +90,9 @@ def main(argv=None) -> int:
         print(f"  monolithic     total {ml:.2f} s  loop {mll:.2f} s")
         print(f"  ratio co-simulation / monolithic: total {ct / ml:.3f}, loop {cl / mll:.3f} "
               f"(target <= {TARGET}: {'met' if ct / ml <= TARGET else 'missed'})")
+        pairs = sorted(c[0] / m[0] for c, m in zip(co, mono))
+        cpu = statistics.median(c[3] for c in co) / statistics.median(m[3] for m in mono)
+        print(f"  per-round ratios {', '.join(f'{r:.2f}' for r in pairs)}; CPU-time ratio of the loops {cpu:.3f}")
         print(f"  max |tip_lateral difference| / peak: {diff:.2e} (same coupling: round-off)")
     if not args.skip_default_run:
         with tempfile.TemporaryDirectory(prefix="bench-run-") as tmp:

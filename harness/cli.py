@@ -18,6 +18,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     build = sub.add_parser("build", help="build the plant and controller FMUs (FMI 2.0 co-simulation) into dist/")
     add_build_arguments(build)
+    from .run import add_run_arguments
+
+    run = sub.add_parser("run", help="run the seed's scenarios (plant + controller FMUs): CSV, metrics, figures, report")
+    add_run_arguments(run)
     return parser
 
 
@@ -32,5 +36,10 @@ def main(argv=None) -> int:
         from .build import run_build
 
         return run_build(args)
+    if args.command == "run":
+        from .run import run_command
+
+        args.argv = list(sys.argv[1:] if argv is None else argv)
+        return run_command(args)
     parser.print_help(sys.stderr)
     return 2

@@ -1,0 +1,262 @@
+"""One FMU instance through FMPy's low-level ``fmpy.fmi2.FMU2Slave``.
+
+As in FMPy's ``fmi2.py``, every FMI call goes through one method, ``FMUInstance.call``, which checks
+the returned status: anything but fmi2OK (Warning, Discard, Error, Fatal) raises ``FMUCallError``
+with the instance name, the FMI function, the simulation time and the FMU's log messages. The
+methods above it (``set_values``, ``do_step``, the buffered ``get_reals``/``set_reals``) are small
+Pythonic helpers; the hot path of the master uses preallocated ctypes buffers.
+"""
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference)
+
+from .errors import FMUCallError, HarnessError
+
+#: FMI type of a variable -> (ctypes element type, raw get function, raw set function)
+_RAW = {"Real": (fmi2Real, "fmi2GetReal", "fmi2SetReal"),
+        "Integer": (fmi2Integer, "fmi2GetInteger", "fmi2SetInteger"),
+        "Enumeration": (fmi2Integer, "fmi2GetInteger", "fmi2SetInteger"),
+        "Boolean": (fmi2Boolean, "fmi2GetBoolean", "fmi2SetBoolean")}
+MAX_KEPT_MESSAGES = 50
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    type: str  # Real, Integer, Enumeration, Boolean, String
+    causality: str
+    variability: str
+    value_reference: int
+    unit: str | None
+    start: object
+    items: tuple[str, ...] = ()  # enumeration item names (value k is items[k - 1])
+    feedthrough: tuple[str, ...] | None = None  # outputs: inputs it depends on directly (None = all)
+
+
+def read_variables(md) -> dict[str, Variable]:
+    deps = {}
+    for u in md.outputs:
+        deps[u.variable.name] = None if u.dependencies is None else tuple(d.name for d in u.dependencies)
+    out = {}
+    for v in md.modelVariables:
+        items = tuple(i.name for i in v.declaredType.items) if v.type == "Enumeration" and v.declaredType else ()
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+        out[v.name] = Variable(v.name, v.type, v.causality, v.variability, v.valueReference, unit, v.start,
+                               items, deps.get(v.name, None) if v.causality == "output" else ())
+    return out
+
+
+class FMUInstance:
+    """An instantiated co-simulation FMU with its variables by name and its log messages."""
+
+    def __init__(self, path: str | Path, name: str, logging: bool = True):
+        self.path = Path(path)
+        self.name = name
+        self.time: float | None = None  # simulation time for error messages (None before the first step)
+        if not self.path.is_file():
+            raise HarnessError(f"FMU '{name}': file {self.path} not found")
+        try:
+            self.md = read_model_description(str(self.path))
+        except Exception as exc:
+            raise HarnessError(f"FMU '{name}': {self.path} is not a readable FMU ({exc})") from None
+        if self.md.fmiVersion != "2.0" or self.md.coSimulation is None:
+            raise HarnessError(f"FMU '{name}': {self.path} is not an FMI 2.0 co-simulation FMU "
+                               f"(fmiVersion {self.md.fmiVersion})")
+        self.model_name = self.md.modelName
+        self.variables = read_variables(self.md)
+        self.messages: list[str] = []
+        self._raw: dict = {}  # FMU2Slave's raw fmi2* methods by name
+        self._tmp = tempfile.mkdtemp(prefix=f"pipe-cosim-{name}-")
+        self.fmu = None
+        try:
+            unzipdir = extract(str(self.path), unzipdir=self._tmp)
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        except Exception as exc:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise HarnessError(f"FMU '{name}': cannot load {self.path} ({exc})") from None
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference: the FMU calls it
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        try:
+            self.fmu.instantiate(loggingOn=logging, callbacks=self._callbacks)
+        except Exception:
+            pass
+        if not self.fmu.component:
+            self._release()
+            raise FMUCallError(name, "fmi2Instantiate", None, None, self.take_messages())
+        self._state = "instantiated"
+
+    # -- the one place where FMI calls are made and checked ----------------------------------------------
+    def call(self, function: str, *args) -> int:
+        """Call the raw FMI function ``function(component, *args)``; non-OK status raises FMUCallError."""
+        try:
+            raw = self._raw.get(function)
+            if raw is None:
+                raw = self._raw[function] = getattr(self.fmu, function)
+            status = raw(self.fmu.component, *args)
+        except FMICallException as exc:
+            status = exc.status
+        except Exception as exc:  # a ctypes/argument problem: still name the FMU and the call
+            raise FMUCallError(self.name, f"{function} ({type(exc).__name__}: {exc})", self.time, None,
+                               self.take_messages()) from None
+        if status:
+            raise FMUCallError(self.name, function, self.time, status, self.take_messages())
+        return status
+
+    def _log(self, env, instance_name, status, category, message):
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode("utf-8", "replace") if isinstance(category, bytes) else str(category)
+        self.messages.append(f"[{cat or 'log'}, status {status}] {text}")
+        del self.messages[:-MAX_KEPT_MESSAGES]
+
+    def take_messages(self) -> list[str]:
+        out, self.messages = self.messages, []
+        return out
+
+    # -- variables --------------------------------------------------------------------------------------
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise HarnessError(f"FMU '{self.name}' ({self.model_name}) has no variable {name!r}") from None
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == causality]
+
+    def convert(self, name: str, value):
+        """A user-given value (str or Python value) as the variable's type; HarnessError if it does not fit."""
+        v = self.variable(name)
+        try:
+            if v.type == "Real":
+                return float(value)
+            if v.type == "Boolean":
+                if isinstance(value, str):
+                    low = value.strip().lower()
+                    if low in ("true", "1", "yes", "on"):
+                        return True
+                    if low in ("false", "0", "no", "off"):
+                        return False
+                    raise ValueError(value)
+                if value in (0, 1):
+                    return bool(value)
+                raise ValueError(value)
+            if v.type == "Enumeration":
+                if isinstance(value, str) and value in v.items:
+                    return v.items.index(value) + 1
+                k = int(value)
+                if v.items and not 1 <= k <= len(v.items):
+                    raise ValueError(value)
+                return k
+            if v.type == "Integer":
+                if isinstance(value, float) and not value.is_integer():
+                    raise ValueError(value)
+                return int(value)
+            return str(value)
+        except (TypeError, ValueError):
+            accepted = {"Real": "a number", "Boolean": "true or false", "Integer": "an integer",
+                        "Enumeration": "one of " + ", ".join(f"{i} ({k})" for k, i in enumerate(v.items, 1))}
+            raise HarnessError(f"value {value!r} for {self.name}.{name} is not accepted; accepted: "
+                               f"{accepted.get(v.type, 'a string')}") from None
+
+    def set_values(self, values: dict) -> None:
+        for name, value in values.items():
+            v = self.variable(name)
+            value = self.convert(name, value)
+            vr = (fmi2ValueReference * 1)(v.value_reference)
+            if v.type == "String":
+                self.call("fmi2SetString", vr, 1, (ctypes.c_char_p * 1)(value.encode("utf-8")))
+            else:
+                ctype, _, setter = _RAW[v.type]
+                self.call(setter, vr, 1, (ctype * 1)(value))
+
+    def get_value(self, name: str):
+        v = self.variable(name)
+        vr = (fmi2ValueReference * 1)(v.value_reference)
+        if v.type == "String":
+            buf = (ctypes.c_char_p * 1)()
+            self.call("fmi2GetString", vr, 1, buf)
+            return buf[0].decode("utf-8")
+        ctype, getter, _ = _RAW[v.type]
+        buf = (ctype * 1)()
+        self.call(getter, vr, 1, buf)
+        return {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool}[v.type](buf[0])
+
+    def buffer(self, names, fmi_type: str = "Real"):
+        """(value references, values) ctypes arrays for fast repeated get/set of ``names``."""
+        ctype = _RAW[fmi_type][0]
+        vrs = (fmi2ValueReference * len(names))(*[self.variable(n).value_reference for n in names])
+        return vrs, (ctype * len(names))()
+
+    def get_into(self, vrs, values, fmi_type: str = "Real") -> None:
+        self.call(_RAW[fmi_type][1], vrs, len(vrs), values)
+
+    def set_from(self, vrs, values, fmi_type: str = "Real") -> None:
+        self.call(_RAW[fmi_type][2], vrs, len(vrs), values)
+
+    def getter(self, vrs, values, fmi_type: str = "Real"):
+        """A no-argument callable doing ``get_into(vrs, values)`` (bound once, for the master's hot loop)."""
+        return partial(self.call, _RAW[fmi_type][1], vrs, len(vrs), values)
+
+    def setter(self, vrs, values, fmi_type: str = "Real"):
+        return partial(self.call, _RAW[fmi_type][2], vrs, len(vrs), values)
+
+    # -- life cycle -------------------------------------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: float | None = None) -> None:
+        self.call("fmi2SetupExperiment", 0, 0.0, float(start_time), 0 if stop_time is None else 1,
+                  0.0 if stop_time is None else float(stop_time))
+
+    def enter_initialization_mode(self) -> None:
+        self.call("fmi2EnterInitializationMode")
+        self._state = "initialization"
+
+    def exit_initialization_mode(self) -> None:
+        self.call("fmi2ExitInitializationMode")
+        self._state = "stepping"
+
+    def do_step(self, t: float, h: float) -> None:
+        self.time = t
+        self.call("fmi2DoStep", t, h, fmi2True)
+        self.time = t + h
+
+    def close(self) -> None:
+        """Terminate (if stepping) and free the instance; never raises."""
+        if self.fmu is None:
+            return
+        try:
+            if self.fmu.component and self._state == "stepping":
+                self.fmu.fmi2Terminate(self.fmu.component)
+        except Exception:
+            pass
+        try:
+            if self.fmu.component:
+                self.fmu.fmi2FreeInstance(self.fmu.component)
+        except Exception:
+            pass
+        self._release()
+
+    def _release(self) -> None:
+        try:
+            self.fmu.freeLibrary()
+        except Exception:
+            pass
+        self.fmu = None
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

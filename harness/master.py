@@ -1,0 +1,175 @@
+"""Master algorithms: fixed communication step, Jacobi or Gauss-Seidel (libcosim's "algorithm").
+
+At a communication point t_k the values flow along the connections in dependency order: an FMU whose
+connected outputs depend directly on its inputs (direct feedthrough in the model description, e.g. a
+controller's v_a on q) has its inputs set before its outputs are read; an algebraic loop is an error.
+
+- Jacobi: at t_k all inputs are set from the outputs at t_k (in that order), then every FMU steps
+  t_k -> t_k + h. For plant + feedthrough controller this is the monolithic runner's coupling exactly.
+- Gauss-Seidel: the FMUs step one after the other (plant first, i.e. FMUs without feedthrough first);
+  each one's inputs are set from its sources' current outputs just before it steps, so the controller
+  sees the plant's fresh outputs at t_k + h.
+
+Recording happens at every output interval after the inputs of t_k are set (so a recorded plant input is
+the value held over [t_k, t_k + h)), and at the stop time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import HarnessError
+from .system import _TYPE_CLASS, System
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+
+
+@dataclass
+class _Transfer:
+    """One batch of values from one FMU to another: get into a buffer, set from the same buffer."""
+
+    source: object
+    target: object
+    fmi_type: str
+    src_vrs: object
+    dst_vrs: object
+    values: object
+
+    def __post_init__(self):
+        self.get = self.source.getter(self.src_vrs, self.values, self.fmi_type)
+        self.set = self.target.setter(self.dst_vrs, self.values, self.fmi_type)
+
+    def run(self):
+        self.get()
+        self.set()
+
+
+def _whole_steps(name: str, value: float, step: float) -> int:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise HarnessError(f"{name} = {value!r} is not accepted; accepted: a finite number > 0 s")
+    k = int(round(value / step))
+    if k < 1 or abs(k * step - value) > 1e-9 * max(value, step):
+        raise HarnessError(f"{name} = {value!r} s is not accepted; accepted: a whole multiple of the "
+                           f"communication step {step!r} s")
+    return k
+
+
+@dataclass
+class MasterAlgorithm:
+    """Fixed-step co-simulation of a ``System`` from ``start_time`` to ``stop_time``."""
+
+    system: System
+    step: float = 1e-3
+    algorithm: str = "jacobi"
+    start_time: float = 0.0
+    order: list = field(default_factory=list)  # instances in dependency order (set by plan())
+
+    def __post_init__(self):
+        if self.algorithm not in ALGORITHMS:
+            raise HarnessError(f"master algorithm {self.algorithm!r} is not accepted; accepted: "
+                               + ", ".join(ALGORITHMS))
+        if not (isinstance(self.step, (int, float)) and math.isfinite(self.step) and self.step > 0):
+            raise HarnessError(f"communication step = {self.step!r} is not accepted; accepted: a finite number > 0 s")
+        self.plan()
+
+    # -- planning -----------------------------------------------------------------------------------------
+    def plan(self) -> None:
+        sys_ = self.system
+        inputs_of: dict[str, set] = {n: set() for n in sys_.instances}
+        for c in sys_.connections:
+            inputs_of[c.target].add(c.input)
+
+        def feedthrough(name):
+            inst = sys_.instances[name]
+            used = {c.output for c in sys_.connections if c.source == name}
+            for out in used:
+                deps = inst.variables[out].feedthrough
+                if deps is None or set(deps) & inputs_of[name]:
+                    return True
+            return False
+
+        depends = {n: ({c.source for c in sys_.connections if c.target == n} if feedthrough(n) else set())
+                   for n in sys_.instances}
+        order, done = [], set()
+        while len(order) < len(depends):
+            ready = [n for n in depends if n not in done and depends[n] <= done | {n}]
+            if not ready:
+                raise HarnessError("algebraic loop: the direct-feedthrough FMUs "
+                                   + ", ".join(sorted(set(depends) - done)) + " feed each other")
+            for n in ready:
+                order.append(n)
+                done.add(n)
+        self.order = order
+        groups: dict[tuple, list] = {}
+        for c in sys_.connections:
+            t = sys_.instances[c.source].variables[c.output].type
+            groups.setdefault((c.source, c.target, _TYPE_CLASS.get(t, t)), []).append(c)
+        self.transfers: dict[tuple, _Transfer] = {}
+        for (s, t, ftype), cs in groups.items():
+            if ftype == "String":
+                raise HarnessError(f"connection {s} -> {t}: String ports cannot be connected")
+            src, dst = sys_.instances[s], sys_.instances[t]
+            src_vrs, values = src.buffer([c.output for c in cs], ftype)
+            dst_vrs, _ = dst.buffer([c.input for c in cs], ftype)
+            self.transfers[(s, t, ftype)] = _Transfer(src, dst, ftype, src_vrs, dst_vrs, values)
+        rank = {n: k for k, n in enumerate(order)}
+        # Jacobi: by source in dependency order (a feedthrough FMU's inputs are set before it is read)
+        self._jacobi = [tr for key, tr in sorted(self.transfers.items(), key=lambda kv: rank[kv[0][0]])]
+        # Gauss-Seidel: per FMU in stepping order, the transfers into it
+        self._into = {n: [tr for key, tr in self.transfers.items() if key[1] == n] for n in order}
+
+    def exchange(self) -> None:
+        """Propagate every connection at the current communication point (dependency order)."""
+        for tr in self._jacobi:
+            tr.run()
+
+    # -- initialisation -----------------------------------------------------------------------------------
+    def initialize(self, values: dict[str, dict], stop_time: float | None = None) -> None:
+        """Setup experiment, start values and parameters, connected inputs propagated, exit initialisation."""
+        for name in self.order:
+            inst = self.system.instances[name]
+            inst.setup_experiment(self.start_time, stop_time)
+            inst.enter_initialization_mode()
+            inst.set_values(values.get(name, {}))
+        self.exchange()
+        for name in self.order:
+            self.system.instances[name].exit_initialization_mode()
+        self.exchange()  # outputs after initialisation (e.g. computed from the parameters)
+
+    # -- the run ------------------------------------------------------------------------------------------
+    def run(self, stop_time: float, recorder=None, output_interval: float | None = None, progress=None) -> None:
+        """Step from start_time to stop_time; ``recorder.sample(t)`` at every output interval."""
+        h, t0 = self.step, self.start_time
+        n_steps = _whole_steps("stop time", stop_time - t0, h)
+        every = 1 if output_interval is None else _whole_steps("output interval", output_interval, h)
+        instances = [self.system.instances[n] for n in self.order]
+        steppers = [inst.do_step for inst in instances]
+        sample = recorder.sample if recorder is not None else None
+        tick = max(1, n_steps // 200)
+        jacobi = self.algorithm == "jacobi"
+        into = [[f for tr in self._into[n] for f in (tr.get, tr.set)] for n in self.order]
+        exchange = [f for tr in self._jacobi for f in (tr.get, tr.set)]
+        for inst in instances:
+            inst.time = t0
+        for k in range(n_steps + 1):
+            t = t0 + k * h
+            if jacobi or k == n_steps:
+                for f in exchange:
+                    f()
+                if sample is not None and (k % every == 0 or k == n_steps):
+                    sample(t)
+                if k == n_steps:
+                    break
+                for do_step in steppers:
+                    do_step(t, h)
+            else:
+                for j, (do_step, transfers) in enumerate(zip(steppers, into)):
+                    for f in transfers:
+                        f()
+                    if j == 0 and sample is not None and k % every == 0:
+                        sample(t)
+                    do_step(t, h)
+            if progress is not None and (k + 1) % tick == 0:
+                progress.update(tick * h)
+        for inst in instances:
+            inst.time = t0 + n_steps * h

@@ -1,0 +1,108 @@
+"""Control-performance metrics of one run (definitions in docs/harness.md, "Metrics").
+
+- ``*_deflection_rms``: RMS of the whole tip deflection from the end of the spin-up to the end of the run.
+- ``*_peak``: largest |tip deflection| over the whole run.
+- ``*_reduction_db``: 20 log10(uncontrolled twin / this case) of the RMS (and of the peak); only with a twin.
+- ``*_oscillation_rms``: RMS over the whole run of the deflection minus its quasi-static part; the
+  quasi-static part is the deflection low-passed without phase shift (4th-order Butterworth, forward and
+  backward, cut-off ``quasi_static_cutoff_hz``, default 0.4 Hz, below the pipe's first bending frequency
+  and above the spin-up's 1/8 Hz), so the lag during spin-up and the steady Coriolis deflection are
+  quasi-static and the free vibration is the oscillation.
+- ``settling_time``: the earliest time after which the lateral tip deflection stays within
+  ``settling_band`` (default 5 %) of its peak around its final value (mean over the last second).
+- ``peak_voltage``/``rms_voltage``: max |v_a| and RMS over all channels and the whole run, with ``v_max``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import butter, sosfiltfilt
+
+KEYS = ("lateral_deflection_rms", "lateral_deflection_reduction_db", "lateral_peak", "lateral_peak_reduction_db",
+        "lateral_oscillation_rms", "axial_deflection_rms", "axial_deflection_reduction_db", "axial_peak",
+        "axial_oscillation_rms", "settling_time", "peak_voltage", "rms_voltage", "v_max")
+TWIN_KEYS = ("lateral_deflection_reduction_db", "lateral_peak_reduction_db", "axial_deflection_reduction_db")
+
+
+def quasi_static(time: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    """Zero-phase low-pass of x (4th-order Butterworth, filtered forward and backward)."""
+    if len(x) < 16:
+        return np.full_like(x, x.mean() if len(x) else 0.0)
+    dt = float(np.median(np.diff(time)))
+    nyquist = 0.5 / dt
+    if cutoff_hz >= nyquist:
+        return x.copy()
+    sos = butter(4, cutoff_hz, fs=1.0 / dt, output="sos")
+    padlen = min(len(x) - 1, int(3.0 / (cutoff_hz * dt)))
+    return sosfiltfilt(sos, x, padtype="odd", padlen=padlen)
+
+
+def rms(x) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+def reduction_db(uncontrolled: float, controlled: float) -> float | None:
+    if not (uncontrolled > 0 and math.isfinite(uncontrolled)):
+        return None
+    if controlled <= 0:
+        return math.inf
+    return 20.0 * math.log10(uncontrolled / controlled)
+
+
+def settling_time(time, x, band: float, final_window: float = 1.0) -> float:
+    x = np.asarray(x, float)
+    peak = float(np.abs(x).max()) if x.size else 0.0
+    if peak == 0.0:
+        return float(time[0]) if len(time) else 0.0
+    final = float(x[time >= time[-1] - final_window].mean())
+    outside = np.flatnonzero(np.abs(x - final) > band * peak)
+    if outside.size == 0:
+        return float(time[0])
+    k = outside[-1] + 1
+    return float(time[min(k, len(time) - 1)])
+
+
+def voltage_columns(series: dict) -> list[str]:
+    return sorted(k for k in series if k.startswith("v_a["))
+
+
+def deflection_metrics(series: dict, spinup_end: float, cutoff_hz: float) -> dict:
+    t = series["time"]
+    after = t >= spinup_end - 1e-12
+    if not after.any():
+        after = np.ones_like(t, dtype=bool)
+    out = {}
+    for which, col in (("lateral", "tip_lateral"), ("axial", "tip_axial")):
+        x = series[col]
+        out[f"{which}_deflection_rms"] = rms(x[after])
+        out[f"{which}_peak"] = float(np.abs(x).max())
+        out[f"{which}_oscillation_rms"] = rms(x - quasi_static(t, x, cutoff_hz))
+    return out
+
+
+def compute(series: dict, v_max: float, spinup_end: float, cutoff_hz: float = 0.4, band: float = 0.05,
+            twin: dict | None = None) -> dict:
+    """The metrics.json dict of one run (``twin``: the uncontrolled twin's series, or None)."""
+    m = deflection_metrics(series, spinup_end, cutoff_hz)
+    volts = np.concatenate([np.abs(series[c]) for c in voltage_columns(series)]) if voltage_columns(series) \
+        else np.zeros(1)
+    out = {
+        "lateral_deflection_rms": m["lateral_deflection_rms"],
+        "lateral_peak": m["lateral_peak"],
+        "lateral_oscillation_rms": m["lateral_oscillation_rms"],
+        "axial_deflection_rms": m["axial_deflection_rms"],
+        "axial_peak": m["axial_peak"],
+        "axial_oscillation_rms": m["axial_oscillation_rms"],
+        "settling_time": settling_time(series["time"], series["tip_lateral"], band),
+        "peak_voltage": float(volts.max()),
+        "rms_voltage": rms(volts),
+        "v_max": float(v_max),
+    }
+    if twin is not None:
+        u = deflection_metrics(twin, spinup_end, cutoff_hz)
+        out["lateral_deflection_reduction_db"] = reduction_db(u["lateral_deflection_rms"], m["lateral_deflection_rms"])
+        out["lateral_peak_reduction_db"] = reduction_db(u["lateral_peak"], m["lateral_peak"])
+        out["axial_deflection_reduction_db"] = reduction_db(u["axial_deflection_rms"], m["axial_deflection_rms"])
+    return {k: out[k] for k in KEYS if k in out}

@@ -1,0 +1,345 @@
+"""``pipe-cosim run``: run scenarios (plant + controller FMUs), write CSV, metrics, figures and the report.
+
+Only FMUs are used here (through harness.fmi); ``harness.build`` is called to build missing FMUs of the
+project into the FMU folder (default dist/).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import metrics as metrics_mod
+from .errors import FMUCallError, HarnessError, ScenarioError
+from .fmi import FMUInstance
+from .master import ALGORITHMS, MasterAlgorithm
+from .recorder import Recorder
+from .scenarios import Scenario, load
+from .system import System
+
+PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    out_dir: Path
+    series: dict | None = None
+    v_max: float = math.nan
+    spinup_end: float = 0.0
+    error: HarnessError | None = None
+    wall_time: float = 0.0
+    metrics: dict = field(default_factory=dict)
+    figures: list = field(default_factory=list)
+
+
+# ---------------------------------------------------------------------------------------------------
+def fmu_path(ref: str, fmu_dir: Path, build_missing: bool = True) -> Path:
+    """A controller/plant reference: a path to a .fmu, or a model name looked up (and built) in fmu_dir."""
+    if ref.endswith(".fmu"):
+        path = Path(ref)
+        if not path.is_file():
+            raise ScenarioError(f"FMU file {path} not found")
+        return path
+    path = Path(fmu_dir) / f"{ref}.fmu"
+    if path.is_file() and ref in PROJECT_FMUS and build_missing:
+        _rebuild_if_stale(ref, path)
+    if not path.is_file():
+        if ref not in PROJECT_FMUS:
+            raise ScenarioError(f"no FMU {ref!r}: {path} not found; accepted: a path to a .fmu or one of "
+                                + ", ".join(PROJECT_FMUS) + f" (built into {fmu_dir})")
+        if not build_missing:
+            raise ScenarioError(f"{path} not found (run pipe-cosim build)")
+        from .build import BuildError, build_fmus
+
+        print(f"pipe-cosim run: building {path} ...", file=sys.stderr)
+        try:
+            build_fmus(fmu_dir, 3, [ref])
+        except BuildError as exc:
+            raise ScenarioError(f"building {ref} failed: {exc}") from None
+    return path
+
+
+def _rebuild_if_stale(model: str, path: Path) -> None:
+    """Rebuild a project FMU older than the project sources it bundles (same n_modes)."""
+    from .build import MODELS, BuildError, build_fmus, default_source_root
+
+    try:
+        root = default_source_root()
+    except Exception:
+        return
+    newest = max((f.stat().st_mtime for pkg in MODELS[model].packages for f in (root / pkg).rglob("*")
+                  if f.suffix in (".py", ".json") and "__pycache__" not in f.parts), default=0.0)
+    if newest <= path.stat().st_mtime:
+        return
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(path))
+        n_modes = int(next(v.start for v in md.modelVariables if v.name == "n_modes"))
+    except Exception:
+        n_modes = 3
+    print(f"pipe-cosim run: {path} is older than the sources under {root}; rebuilding it (n = {n_modes})",
+          file=sys.stderr)
+    try:
+        build_fmus(path.parent, n_modes, [model])
+    except BuildError as exc:
+        raise ScenarioError(f"rebuilding {model} failed: {exc}") from None
+
+
+def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_dir: Path,
+                 settings=(), progress: bool = True, strict: bool = True) -> RunResult:
+    """One co-simulation; the time series so far is written to out_dir/timeseries.csv whatever happens."""
+    from tqdm import tqdm
+
+    result = RunResult(scenario, Path(out_dir))
+    wall0 = time.perf_counter()
+    instances = []
+    recorder = None
+    try:
+        instances.append(FMUInstance(plant_fmu, "plant"))
+        instances.append(FMUInstance(controller_fmu, "controller"))
+        plant = instances[0]
+        system = System(instances, unconnected=scenario.unconnected)
+        system.check()
+        values = system.resolve_settings(scenario.settings(), strict=True)
+        for inst, vals in system.resolve_settings(list(settings), strict=strict).items():
+            values[inst].update(vals)
+        master = MasterAlgorithm(system, scenario.step, scenario.master)
+        n_out = int(round(scenario.stop_time / scenario.output_interval)) + 2
+        recorder = Recorder([(plant, plant.names("output") + plant.names("input"))], capacity=n_out)
+        master.initialize(values, scenario.stop_time)
+        if "v_max" in plant.variables:
+            result.v_max = plant.get_value("v_max")
+        result.spinup_end = plant.get_value("t_spinup") if "t_spinup" in plant.variables else scenario.spinup_end
+        with tqdm(total=scenario.stop_time, desc=scenario.name, unit="s", disable=None if progress else True,
+                  leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]") as bar:
+            master.run(scenario.stop_time, recorder, scenario.output_interval, bar)
+    except HarnessError as exc:
+        result.error = exc
+    finally:
+        for inst in instances:
+            inst.close()
+        if recorder is not None:
+            recorder.write_csv(result.out_dir / "timeseries.csv")
+            result.series = recorder.series()
+        result.wall_time = time.perf_counter() - wall0
+    return result
+
+
+def _json_value(x):
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
+def finish(result: RunResult, twin: RunResult | None, figures: bool = True) -> None:
+    """metrics.json and the figures of a finished run (reductions against the twin, if it ran cleanly)."""
+    from .plots import write_figures
+
+    s = result.scenario
+    if result.series is None or len(result.series["time"]) < 2:
+        return
+    # a run stopped by an error has a shorter record: no reductions against the full-length twin
+    twin_series = twin.series if twin is not None and twin.error is None and result.error is None else None
+    result.metrics = metrics_mod.compute(result.series, result.v_max, result.spinup_end, s.quasi_static_cutoff_hz,
+                                         s.settling_band, twin_series)
+    (result.out_dir / "metrics.json").write_text(
+        json.dumps({k: _json_value(v) for k, v in result.metrics.items()}, indent=2) + "\n")
+    if figures:
+        label = "controlled" if twin_series is not None else s.name
+        result.figures = write_figures(result.out_dir, f"{s.name}: {s.description}", result.series,
+                                       twin_series, result.v_max if math.isfinite(result.v_max) else None,
+                                       label=f"{label} ({Path(s.controller).stem})",
+                                       twin_label=f"uncontrolled ({twin.scenario.controller})" if twin else "")
+
+
+# ---------------------------------------------------------------------------------------------------
+def plan_runs(all_scenarios: dict[str, Scenario], names: list[str]) -> list[str]:
+    """The requested scenarios (all if none) and their twins, twins first; unknown names rejected."""
+    if not names:
+        names = list(all_scenarios)
+    unknown = [n for n in names if n not in all_scenarios]
+    if unknown:
+        raise ScenarioError(f"unknown scenario {unknown[0]!r}; pipe-cosim run --list shows the names")
+    order: list[str] = []
+    for n in names:
+        twin = all_scenarios[n].twin
+        if twin and twin not in order:
+            order.append(twin)
+        if n not in order:
+            order.append(n)
+    return order
+
+
+def run_command(args) -> int:
+    from .report import text_table, write_report
+
+    try:
+        scenarios = load(args.scenarios)
+    except ScenarioError as exc:
+        print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
+        return 2
+    if args.list:
+        for name in scenarios:
+            print(name)
+        return 0
+    try:
+        settings = [_parse_setting(s) for s in args.set or []]
+        if args.master is not None and args.master not in ALGORITHMS:
+            raise ScenarioError(f"--master {args.master!r}; accepted: {', '.join(ALGORITHMS)}")
+        if args.jobs < 1:
+            raise ScenarioError(f"--jobs {args.jobs} is not accepted; accepted: an integer >= 1")
+        for flag, value in (("--step", args.step), ("--stop", args.stop)):
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ScenarioError(f"{flag} {value!r} is not accepted; accepted: a finite number > 0 s")
+        order = plan_runs(scenarios, args.names)
+        requested = set(args.names or scenarios)
+        fmu_dir = Path(args.fmu_dir)
+        runs = []
+        for name in order:
+            s = scenarios[name]
+            changes = {}
+            if args.controller and name in requested:
+                changes["controller"] = args.controller
+            if args.master:
+                changes["master"] = args.master
+            if args.step:
+                changes["step"] = args.step
+                changes["output_interval"] = max(args.step, round(s.output_interval / args.step) * args.step)
+            if args.stop:
+                changes["stop_time"] = args.stop
+            runs.append(s.with_(**changes) if changes else s)
+        paths = {}
+        for s in runs:  # resolve (and build) every FMU before time zero of the first run
+            for ref in (s.plant, s.controller):
+                if ref not in paths:
+                    paths[ref] = fmu_path(ref, fmu_dir)
+    except HarnessError as exc:
+        print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
+        return 2
+
+    out = Path(args.out)
+    wall0 = time.perf_counter()
+    jobs = [(s, paths[s.plant], paths[s.controller], out / s.name, settings, s.name in requested) for s in runs]
+    try:
+        done = _run_all(jobs, args.jobs, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print("pipe-cosim run: interrupted; the time series recorded so far are in the scenario folders",
+              file=sys.stderr)
+        return 130
+    status = 0
+    _finish_all([(done[s.name], done.get(s.twin) if s.twin else None) for s in runs if s.name in done],
+                args.jobs, figures=not args.no_figures)
+    for s in runs:
+        result = done.get(s.name)
+        if result is None:
+            continue
+        if result.error is not None:
+            print(f"pipe-cosim run: scenario {s.name} stopped: {result.error}", file=sys.stderr)
+            if result.series is not None:
+                t_end = result.series["time"][-1] if len(result.series["time"]) else 0.0
+                print(f"pipe-cosim run: results up to t = {t_end:g} s kept in {result.out_dir}", file=sys.stderr)
+            status = max(status, 1 if isinstance(result.error, FMUCallError) else 2)
+    if status:
+        skipped = [s.name for s in runs if s.name not in done]
+        if skipped:
+            print(f"pipe-cosim run: not run after the error: {', '.join(skipped)}", file=sys.stderr)
+    rows = [{"name": r.scenario.name, "label": r.scenario.name + (" [stopped]" if r.error else ""), "description": r.scenario.description, "metrics": r.metrics,
+             "figures": r.figures, "error": r.error} for r in (done[s.name] for s in runs if s.name in done)]
+    out.mkdir(parents=True, exist_ok=True)
+    report = write_report(out, rows, "pipe-cosim " + " ".join(getattr(args, "argv", []) or ["run"]))
+    print(text_table(rows))
+    print(f"\nreport: {report}  ({len(done)} run(s), {time.perf_counter() - wall0:.1f} s wall)")
+    return status
+
+
+def _run_one(job, progress=False) -> RunResult:
+    scenario, plant, controller, out_dir, settings, strict = job
+    result = run_scenario(scenario, plant, controller, out_dir, settings, progress=progress, strict=strict)
+    print(f"{scenario.name}: {scenario.stop_time:g} s simulated in {result.wall_time:.1f} s wall"
+          + (" (stopped by an error)" if result.error else "") + f" -> {out_dir}", file=sys.stderr, flush=True)
+    return result
+
+
+def _run_all(jobs, n_jobs: int, progress: bool) -> dict[str, RunResult]:
+    """Run the jobs in order (n_jobs = 1) or in n_jobs worker processes; stop starting new ones after an error."""
+    done: dict[str, RunResult] = {}
+    if n_jobs <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            result = _run_one(job, progress)
+            done[job[0].name] = result
+            if result.error is not None:
+                break
+        return done
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pending = {pool.submit(_run_one, job): job[0].name for job in jobs}
+        failed = False
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in finished:
+                name = pending.pop(f)
+                if f.cancelled():
+                    continue
+                result = f.result()
+                done[name] = result
+                if result.error is not None and not failed:
+                    failed = True
+                    for g in pending:
+                        g.cancel()
+    return done
+
+
+def _finish_job(result: RunResult, twin: RunResult | None, figures: bool):
+    finish(result, twin, figures)
+    return result.metrics, result.figures
+
+
+def _finish_all(pairs, n_jobs: int, figures: bool) -> None:
+    """metrics.json and figures of every run, in n_jobs worker processes when figures are drawn."""
+    if n_jobs <= 1 or len(pairs) <= 1 or not figures:
+        for result, twin in pairs:
+            finish(result, twin, figures)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [pool.submit(_finish_job, result, twin, figures) for result, twin in pairs]
+        for (result, _), f in zip(pairs, futures):
+            result.metrics, result.figures = f.result()
+
+
+def _parse_setting(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise ScenarioError(f"--set {text!r} is not accepted; accepted: NAME=VALUE or INSTANCE.NAME=VALUE")
+    return name.strip(), value.strip()
+
+
+def add_run_arguments(parser) -> None:
+    parser.add_argument("names", nargs="*", metavar="NAME", help="scenarios to run (default: all); see --list")
+    parser.add_argument("--list", action="store_true", help="print the scenario names, one per line, and exit")
+    parser.add_argument("--scenarios", default=None, metavar="FILE",
+                        help="scenarios file (default: the shipped harness/data/scenarios.json)")
+    parser.add_argument("--controller", default=None, metavar="NAME|PATH.fmu",
+                        help="controller FMU for the named scenarios: a model name in the FMU folder or a .fmu path")
+    parser.add_argument("--master", default=None, metavar="ALGORITHM",
+                        help="master algorithm: jacobi or gauss-seidel (default: the scenario's, jacobi)")
+    parser.add_argument("--step", type=float, default=None, metavar="H", help="communication step in s (default 0.001)")
+    parser.add_argument("--stop", type=float, default=None, metavar="T", help="stop time in s (default: the scenario's)")
+    parser.add_argument("--set", action="append", metavar="NAME=VALUE",
+                        help="set a parameter in every FMU that has it (INSTANCE.NAME=VALUE: in plant or controller "
+                             "only); repeatable")
+    parser.add_argument("--out", default="results", metavar="DIR", help="output folder (default results/)")
+    parser.add_argument("--fmu-dir", default="dist", metavar="DIR",
+                        help="folder of the project's FMUs, built there when missing (default dist/)")
+    parser.add_argument("--jobs", type=int, default=2, metavar="N",
+                        help="scenarios run in N worker processes at a time (default 2; 1: in this process, "
+                             "with a progress bar)")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -1,0 +1,128 @@
+"""Metrics on synthetic signals, the scenarios file parser, and the system check (no FMUs run here)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from harness import metrics
+from harness.errors import ConnectionMismatchError, HarnessError, ScenarioError
+from harness.scenarios import parse
+from harness.system import Connection, System
+
+
+def synthetic(static=0.01, osc=1e-3, decay=0.5, f=0.9, stop=20.0, dt=0.01):
+    t = np.arange(0.0, stop + dt / 2, dt)
+    ramp = np.where(t < 8, t / 8 - np.sin(2 * np.pi * t / 8) / (2 * np.pi), 1.0)  # the smooth spin-up profile
+    vib = osc * np.exp(-decay * t) * np.sin(2 * np.pi * f * t)
+    return t, static * ramp, vib
+
+
+def test_quasi_static_part_separates_the_spinup_lag_from_the_vibration():
+    t, quasi, vib = synthetic()
+    x = quasi + vib
+    est = metrics.quasi_static(t, x, 0.4)
+    inner = (t > 1) & (t < 19)
+    assert np.abs(est - quasi)[inner].max() < 0.05 * np.abs(vib).max()
+    osc = metrics.rms(x - est)
+    assert osc == pytest.approx(metrics.rms(vib), rel=0.1)
+
+
+def test_metrics_definitions_and_reductions():
+    t, quasi, vib = synthetic()
+    passive = {"time": t, "tip_lateral": quasi + vib, "tip_axial": -0.01 * quasi, "v_a[1]": 0 * t, "v_a[2]": 0 * t}
+    ctrl = {"time": t, "tip_lateral": 0.1 * (quasi + vib), "tip_axial": -0.001 * quasi,
+            "v_a[1]": 100 * np.ones_like(t), "v_a[2]": -50 * np.ones_like(t)}
+    m = metrics.compute(ctrl, 200.0, 8.0, twin=passive)
+    assert tuple(m) == metrics.KEYS
+    after = t >= 8
+    assert m["lateral_deflection_rms"] == pytest.approx(0.1 * metrics.rms(passive["tip_lateral"][after]))
+    assert m["lateral_deflection_reduction_db"] == pytest.approx(20.0)
+    assert m["lateral_peak_reduction_db"] == pytest.approx(20.0)
+    assert m["axial_deflection_reduction_db"] == pytest.approx(20.0)
+    assert m["peak_voltage"] == 100.0 and m["rms_voltage"] == pytest.approx(math.sqrt((100**2 + 50**2) / 2))
+    assert m["v_max"] == 200.0
+    alone = metrics.compute(passive, 200.0, 8.0)
+    assert set(alone) == set(metrics.KEYS) - set(metrics.TWIN_KEYS)
+    assert alone["peak_voltage"] == 0.0
+
+
+def test_settling_time():
+    t = np.linspace(0, 10, 1001)
+    x = np.where(t < 3, 1.0, 0.0) + np.where((t > 6) & (t < 6.5), 0.2, 0.0)
+    assert metrics.settling_time(t, x, 0.05) == pytest.approx(6.5, abs=0.011)
+    assert metrics.settling_time(t, np.zeros_like(t), 0.05) == 0.0
+
+
+# -- scenarios file ------------------------------------------------------------------------------------------
+def test_scenario_parser_rejects_bad_entries():
+    ok = {"name": "a", "controller": "PassiveController"}
+    assert parse({"scenarios": [ok]})["a"].step == 1e-3
+    for bad, fragment in [({"name": "a"}, "'controller' is missing"),
+                          ({**ok, "step": -1}, "step = -1"),
+                          ({**ok, "master": "x"}, "master = 'x'"),
+                          ({**ok, "twin": "b"}, "twin 'b'"),
+                          ({**ok, "parameters": [1]}, "'parameters' must be an object")]:
+        with pytest.raises(ScenarioError, match=fragment.replace("(", r"\(")):
+            parse({"scenarios": [bad]})
+    with pytest.raises(ScenarioError, match="used twice"):
+        parse({"scenarios": [ok, ok]})
+    with pytest.raises(ScenarioError, match="list 'scenarios'"):
+        parse({"cases": []})
+
+
+# -- the system check on stand-in instances --------------------------------------------------------------------
+def var(name, type_, causality):
+    return SimpleNamespace(name=name, type=type_, causality=causality, variability="continuous", feedthrough=())
+
+
+class Fake:
+    def __init__(self, name, variables):
+        self.name, self.model_name, self.path = name, f"Model_{name}", Path(f"{name}.fmu")
+        self.variables = {v.name: v for v in variables}
+
+    def names(self, causality):
+        return [n for n, v in self.variables.items() if v.causality == causality]
+
+
+def test_check_lists_unmatched_ports_of_each_fmu():
+    plant = Fake("plant", [var("u", "Real", "input"), var("y", "Real", "output"), var("z", "Real", "output")])
+    ctrl = Fake("controller", [var("y", "Real", "input"), var("w", "Real", "input"), var("v", "Real", "output")])
+    with pytest.raises(ConnectionMismatchError) as info:
+        System([plant, ctrl]).check()
+    text = str(info.value)
+    assert "FMU 'plant' (Model_plant, plant.fmu)" in text
+    plant_part, ctrl_part = text.split("FMU 'controller'")
+    assert "inputs with no output of the same name: u" in plant_part and "feed no input: z" in plant_part
+    assert "inputs with no output of the same name: w" in ctrl_part and "feed no input: v" in ctrl_part
+    System([plant, ctrl], unconnected={"plant": ["u"], "controller": ["w"]}).check()  # deliberately left open
+
+
+def test_check_rejects_type_mismatch_and_two_sources():
+    a = Fake("a", [var("x", "Real", "output")])
+    b = Fake("b", [var("x", "Integer", "input")])
+    with pytest.raises(ConnectionMismatchError, match=r"a.x \(Real\) -> b.x \(Integer\): types differ"):
+        System([a, b]).check()
+    c = Fake("c", [var("x", "Real", "output")])
+    d = Fake("d", [var("x", "Real", "input")])
+    with pytest.raises(ConnectionMismatchError, match="input d.x has 2 sources"):
+        System([c, d, Fake("e", [var("x", "Real", "output")])]).check()
+    with pytest.raises(ConnectionMismatchError, match="is not an input"):
+        System([c, d], [Connection("c", "x", "d", "nope")]).check()
+    with pytest.raises(HarnessError, match="same name"):
+        System([c, Fake("c", [])])
+
+
+def test_the_harness_talks_to_fmus_only():
+    """Master, system, recorder, scenarios, metrics, plots, report and run import neither the physics nor the laws."""
+    import subprocess
+    import sys
+
+    code = ("import sys, harness.fmi, harness.system, harness.master, harness.recorder, harness.scenarios, "
+            "harness.metrics, harness.plots, harness.report, harness.run; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fmu_plant', 'fmu_controller')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
