@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, field
 
 from .errors import HarnessError
+from .timing import whole_steps
 from .system import _TYPE_CLASS, System
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -45,13 +46,7 @@ class _Transfer:
 
 
 def _whole_steps(name: str, value: float, step: float) -> int:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise HarnessError(f"{name} = {value!r} is not accepted; accepted: a finite number > 0 s")
-    k = int(round(value / step))
-    if k < 1 or abs(k * step - value) > 1e-9 * max(value, step):
-        raise HarnessError(f"{name} = {value!r} s is not accepted; accepted: a whole multiple of the "
-                           f"communication step {step!r} s")
-    return k
+    return whole_steps(name, value, step, HarnessError)
 
 
 @dataclass

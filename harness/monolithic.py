@@ -22,6 +22,8 @@ from fmu_plant.integrators import NewmarkIntegrator
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import PlantParameters
 
+from .timing import whole_steps
+
 __all__ = ["run_monolithic", "MonolithicError"]
 
 
@@ -31,13 +33,7 @@ class MonolithicError(ValueError):
 
 def _count(name, value, step):
     """value / step as an integer, rejecting values that are not (close to) a whole multiple."""
-    if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
-        raise MonolithicError(f"{name} = {value!r} is not accepted; accepted: a finite number > 0 s")
-    k = int(round(value / step))
-    if k < 1 or abs(k * step - value) > 1e-9 * max(value, step):
-        raise MonolithicError(f"{name} = {value!r} is not accepted; accepted: a whole multiple of the "
-                              f"communication step {step!r} s")
-    return k
+    return whole_steps(name, value, step, MonolithicError)
 
 
 def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, stop_time: float = 20.0,
