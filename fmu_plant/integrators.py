@@ -117,8 +117,8 @@ class NewmarkIntegrator(Integrator):
     exact complex-step tangent that is refreshed when h changes, when the iteration contracts slowly,
     and after a few steps have needed a third iteration (the tangent ages as the hub speeds up). A
     step is accepted when the estimated remaining displacement error theta/(1 - theta) |dq_k| of the
-    k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|`` (Euclidean norms, atol = 1e-13, rtol = 1e-9), or when the
-    correction is at the round-off level of q,
+    k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|``
+    (Euclidean norms, atol = 1e-13, rtol = 1e-9), or when the correction is at the round-off level of q,
     a small fraction of the step's own increment, far below the truncation error.
     """
 
