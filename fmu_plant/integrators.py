@@ -118,8 +118,8 @@ class NewmarkIntegrator(Integrator):
     and after a few steps have needed a third iteration (the tangent ages as the hub speeds up). A
     step is accepted when the estimated remaining displacement error theta/(1 - theta) |dq_k| of the
     k-th correction (theta = |dq_k| / |dq_(k-1)|, k >= 2) is below ``atol * L + rtol * |q_(n+1) - q_n|``
-    (Euclidean norms, atol = 1e-13, rtol = 1e-9), or when the correction is at the round-off level of q,
-    a small fraction of the step's own increment, far below the truncation error.
+    (Euclidean norms, atol = 1e-13, rtol = 1e-9: a small fraction of the step's own increment, far below
+    the truncation error), or when the correction is at the round-off level of q (steady states).
     """
 
     def __init__(self, model, t0=0.0, q0=None, qd0=None, beta=0.25, gamma=0.5,
