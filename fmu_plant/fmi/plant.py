@@ -157,11 +157,8 @@ class RotatingPipeSlave(GuardedSlave):
 
     def _swap_model(self, model: PipeModel, params: PlantParameters) -> None:
         """Continue the current motion with a rebuilt model (a tunable parameter changed)."""
-        old = self._integ
-        integ = NewmarkIntegrator(model, old.t, old.q, old.qd)
-        integ.v_a = old.v_a.copy()
-        integ.qdd = integ._consistent_acceleration(integ.v_a)  # equilibrium of the new model at t
-        self._model, self._integ, self._params = model, integ, params
+        self._integ.continue_on(model)  # keeps t, q, qd, v_a; qdd consistent with the new model
+        self._model, self._params = model, params
         self._update_outputs(self._time)
 
     def output_value(self, port):
