@@ -31,6 +31,7 @@ import html
 import importlib
 import os
 import shutil
+import site
 import subprocess
 import sys
 import sysconfig
@@ -150,6 +151,41 @@ def rewrite_imports(source: str, package: str, tops=BUNDLED_TOPS) -> str:
 
 # ---------------------------------------------------------------------------------------------------
 # native status shim
+def python_runtime() -> dict[str, str]:
+    """The Python this build runs in, recorded in the shim for importers that have no Python of their own.
+
+    PIPECOSIM_LIBPYTHON(_PATH): the shared libpython (soname, and its full path); PIPECOSIM_PYTHON_VERSION:
+    major.minor; PIPECOSIM_SITE_DIRS: the site-packages directories (':'-separated) holding numpy and scipy.
+    Empty values where the interpreter has no shared libpython (a static build): the importer must then be a
+    Python process or set PIPECOSIM_LIBPYTHON.
+    """
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    shared = ".so" in soname and (Path(libdir) / soname).is_file()
+    import numpy
+    import scipy
+
+    sites = []
+    for module in (numpy, scipy):  # where they really are, first; then the interpreter's site directories
+        sites.append(str(Path(module.__file__).resolve().parent.parent))
+    sites += [str(Path(d).resolve()) for d in site.getsitepackages() if Path(d).is_dir()]
+    return {
+        "PIPECOSIM_LIBPYTHON": soname if shared else "",
+        "PIPECOSIM_LIBPYTHON_PATH": str(Path(libdir, soname).resolve()) if shared else "",
+        "PIPECOSIM_PYTHON_VERSION": f"{sys.version_info.major}.{sys.version_info.minor}",
+        "PIPECOSIM_SITE_DIRS": ":".join(dict.fromkeys(sites)),
+    }
+
+
+def _c_string(text: str) -> str:
+    """A C string literal of any text (octal escapes for everything but plain printable ASCII)."""
+    out = []
+    for byte in text.encode():
+        char = chr(byte)
+        out.append(char if 32 <= byte < 127 and char not in '"\\?' else f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
 def compile_status_shim(work_dir: Path, compiler: str | None = None) -> Path | None:
     """Compile the FMI status shim for linux64; None where that is not possible (reason on stderr)."""
     if not sys.platform.startswith("linux"):
@@ -166,10 +202,7 @@ def compile_status_shim(work_dir: Path, compiler: str | None = None) -> Path | N
     include = Path(fmpy.__file__).resolve().parent / "c-code"
     out = work_dir / "fmi2_status_shim.so"
     cmd = [cc, "-O2", "-std=c99", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{include}"]
-    soname = sysconfig.get_config_var("INSTSONAME") or ""
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    if ".so" in soname:  # a C importer without Python loads this libpython (docs: requirements)
-        cmd += [f'-DPIPECOSIM_LIBPYTHON="{soname}"', f'-DPIPECOSIM_LIBPYTHON_PATH="{libdir}/{soname}"']
+    cmd += [f"-D{name}={_c_string(value)}" for name, value in python_runtime().items()]
     cmd += [str(SHIM_SOURCE), "-o", str(out), "-ldl", "-lpthread"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -257,6 +290,31 @@ def extend_model_description(root: ET.Element, ports, description: str) -> ET.El
 
 # ---------------------------------------------------------------------------------------------------
 # documentation page
+def _runtime_html(shim: bool) -> str:
+    """The documentation's paragraph on importers without Python of their own (C/C++ tools)."""
+    if not shim:
+        return ("<p>This build has no status shim: a C/C++ importer must load libpython with global visibility "
+                "before it loads the FMU (for example with <code>LD_PRELOAD</code>).</p>")
+    e = html.escape
+    rt = python_runtime()
+    lib = rt["PIPECOSIM_LIBPYTHON_PATH"] or "none (this Python has no shared libpython)"
+    sites = "".join(f"<li><code>{e(d)}</code></li>" for d in rt["PIPECOSIM_SITE_DIRS"].split(":") if d)
+    return f"""<h3>C/C++ importers (Linux)</h3>
+<p>The linux64 binary runs in any FMI importer, including C/C++ tools that open it with <code>RTLD_LOCAL</code>
+and have no Python in their process. There the binary opens the Python runtime recorded at build time with global
+visibility, starts the interpreter once (it is never finalized), puts the recorded site directories on
+<code>sys.path</code> and checks that numpy and scipy import. Recorded: Python {e(rt["PIPECOSIM_PYTHON_VERSION"])},
+<code>{e(lib)}</code>, site directories</p><ul>{sites}</ul>
+<p>Environment variables (only read when the importing process has no Python): <code>PIPECOSIM_LIBPYTHON</code>,
+the path (or soname) of the libpython to load instead; <code>PIPECOSIM_PYTHONPATH</code>, site directories
+(separated by <code>:</code>) to use instead of the recorded ones. When no matching Python is found,
+<code>fmi2Instantiate</code> logs the reason with status fmi2Error and returns NULL. In a Python importer (FMPy,
+libcosimpy) the importer's interpreter and its packages are used and nothing of this applies. On win64 the
+binary is PythonFMU's, linked against <code>python3.dll</code>: Windows finds it on the DLL search path (a
+Python 3 installation directory on <code>PATH</code>), and numpy and scipy must be installed in that Python; the
+win64 binary is built by PythonFMU's project and not tested by pipe-cosim.</p>"""
+
+
 def _documentation(model: str, instance, ports, n_modes: int, tag: str, guid: str, shim: bool) -> str:
     e = html.escape
     groups: dict[str, list] = {}
@@ -299,8 +357,8 @@ build; constant variable <code>n_modes</code>). GUID <code>{e(guid)}</code>; bun
 <p>Python {e(PYTHON_REQUIREMENT)} with {e(reqs)} (<code>resources/requirements.txt</code>) in the importing process;
 the FMU carries its own copy of the project code and of PythonFMU's Python package. Binaries: linux64
 {"(pythonfmu library behind the pipe-cosim status shim)" if shim else "(pythonfmu library)"}, win64 (pythonfmu
-library). In a non-Python importer on Linux the shim loads libpython (override with the environment variable
-<code>PIPECOSIM_LIBPYTHON</code>); numpy and scipy must then be importable by that interpreter.</p>
+library).</p>
+{_runtime_html(shim)}
 <h2>Behaviour</h2>
 <ul>
 <li>Default experiment: start {de.start_time} s, stop {de.stop_time} s, step {de.step_size} s; variable

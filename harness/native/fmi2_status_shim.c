@@ -36,6 +36,12 @@
 #ifndef PIPECOSIM_LIBPYTHON_PATH
 #define PIPECOSIM_LIBPYTHON_PATH ""
 #endif
+#ifndef PIPECOSIM_PYTHON_VERSION
+#define PIPECOSIM_PYTHON_VERSION ""
+#endif
+#ifndef PIPECOSIM_SITE_DIRS
+#define PIPECOSIM_SITE_DIRS ""
+#endif
 
 #define STATE_MAGIC "pipe-cosim FMU state v1\n"
 #define INNER_NAME "libpythonfmu-export.so"
@@ -72,17 +78,99 @@ static struct {
 
 static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
 
-static void load_python(void)
+/* The Python runtime this FMU was built with (harness/build.py records it), used when the importing process has
+ * no Python in it. PIPECOSIM_LIBPYTHON (a path or soname) replaces the recorded libpython, PIPECOSIM_PYTHONPATH
+ * (directories separated by ':') the recorded site directories that hold numpy and scipy. */
+static const char* recorded_libpython(int i) { return i == 0 ? PIPECOSIM_LIBPYTHON_PATH : PIPECOSIM_LIBPYTHON; }
+
+static int version_matches(const char* version)
 {
-    /* pythonfmu's library needs the Python C API in the process; a C importer may not have it. */
+    size_t n = strlen(PIPECOSIM_PYTHON_VERSION);
+    return n == 0 || (version != NULL && strncmp(version, PIPECOSIM_PYTHON_VERSION, n) == 0 && version[n] == '.');
+}
+
+/* Put the site directories on sys.path of the interpreter started here (GIL held) and check that numpy and
+ * scipy import. 0 on success; otherwise inner.error says what is missing. */
+static int add_site_dirs(void)
+{
+    int (*run)(const char*, void*) = (int (*)(const char*, void*))dlsym(RTLD_DEFAULT, "PyRun_SimpleStringFlags");
+    if (run == NULL) {
+        snprintf(inner.error, sizeof inner.error, "the Python runtime lacks PyRun_SimpleStringFlags");
+        return -1;
+    }
+    const char* env = getenv("PIPECOSIM_PYTHONPATH");
+    const char* dirs = env != NULL && env[0] != '\0' ? env : PIPECOSIM_SITE_DIRS;
+    static const char head[] = "import os, site\nfor d in b'";
+    static const char tail[] = "'.split(b':'):\n    d and site.addsitedir(os.fsdecode(d))\n";
+    size_t len = strlen(dirs);
+    char* code = malloc(sizeof head + 4 * len + sizeof tail);
+    if (code == NULL) {
+        snprintf(inner.error, sizeof inner.error, "out of memory");
+        return -1;
+    }
+    char* end = code + sprintf(code, "%s", head);
+    for (size_t i = 0; i < len; i++) end += sprintf(end, "\\x%02x", (unsigned char)dirs[i]); /* any bytes */
+    strcpy(end, tail);
+    int failed = run(code, NULL) != 0;
+    free(code);
+    if (!failed) failed = run("import numpy, scipy.linalg\n", NULL) != 0; /* traceback on stderr */
+    if (failed) {
+        snprintf(inner.error, sizeof inner.error,
+                 "the embedded Python %s cannot import numpy and scipy from the site directories '%s'%s; set the "
+                 "environment variable PIPECOSIM_PYTHONPATH to the site-packages directories (separated by ':') of a "
+                 "Python %s installation with numpy and scipy",
+                 PIPECOSIM_PYTHON_VERSION, dirs, env != NULL && env[0] != '\0' ? " (from PIPECOSIM_PYTHONPATH)" : "",
+                 PIPECOSIM_PYTHON_VERSION);
+        return -1;
+    }
+    return 0;
+}
+
+/* pythonfmu's library needs the Python C API in the process, with global visibility (numpy's extension modules
+ * need it too); a C importer that opened this library with local scope has none. 0 when Python is ready;
+ * otherwise inner.error says why. */
+static int load_python(void)
+{
     void* initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (initialized == NULL) {
-        const char* candidates[3] = { getenv("PIPECOSIM_LIBPYTHON"), PIPECOSIM_LIBPYTHON_PATH, PIPECOSIM_LIBPYTHON };
-        for (int i = 0; i < 3 && initialized == NULL; i++) {
-            if (candidates[i] != NULL && candidates[i][0] != '\0' && dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL))
-                initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+        const char* env = getenv("PIPECOSIM_LIBPYTHON");
+        const char* from_env = env != NULL && env[0] != '\0' ? env : NULL;
+        char tried[4096] = "";
+        size_t used = 0;
+        for (int i = 0; i < 2 && initialized == NULL; i++) {
+            const char* candidate = from_env != NULL ? (i == 0 ? from_env : NULL) : recorded_libpython(i);
+            if (candidate == NULL || candidate[0] == '\0') continue;
+            void* handle = dlopen(candidate, RTLD_NOW | RTLD_GLOBAL);
+            if (handle != NULL) {
+                initialized = dlsym(handle, "Py_IsInitialized");
+                if (initialized == NULL && used < sizeof tried)
+                    used += snprintf(tried + used, sizeof tried - used, "%s%s: not a Python runtime", used ? "; " : "",
+                                     candidate);
+            } else if (used < sizeof tried) {
+                used += snprintf(tried + used, sizeof tried - used, "%s%s", used ? "; " : "", dlerror());
+            }
         }
-        if (initialized == NULL) return; /* dlopen of pythonfmu's library will say what is missing */
+        if (initialized == NULL) {
+            snprintf(inner.error, sizeof inner.error,
+                     "no Python runtime for this FMU (tried: %s). The FMU runs its model in Python %s with numpy and "
+                     "scipy; set the environment variable PIPECOSIM_LIBPYTHON to the path of a libpython%s shared "
+                     "library (and PIPECOSIM_PYTHONPATH to its site-packages)",
+                     used ? tried : from_env != NULL ? from_env : "nothing recorded at build time",
+                     PIPECOSIM_PYTHON_VERSION, PIPECOSIM_PYTHON_VERSION);
+            return -1;
+        }
+        const char* (*get_version)(void) = (const char* (*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+        const char* version = get_version != NULL ? get_version() : NULL;
+        const char* pythonpath = getenv("PIPECOSIM_PYTHONPATH");
+        if (!version_matches(version) && (pythonpath == NULL || pythonpath[0] == '\0')) {
+            snprintf(inner.error, sizeof inner.error,
+                     "the Python runtime %s is version %.20s, this FMU was built with Python %s and records that "
+                     "version's site-packages; use a libpython%s, or set PIPECOSIM_PYTHONPATH to site-packages with "
+                     "numpy and scipy for this version",
+                     from_env != NULL ? from_env : PIPECOSIM_LIBPYTHON_PATH, version ? version : "?",
+                     PIPECOSIM_PYTHON_VERSION, PIPECOSIM_PYTHON_VERSION);
+            return -1;
+        }
     }
     /* Start the interpreter here, once, if nobody has: pythonfmu would otherwise start it on its own thread
      * and finalize it at exit, after numpy's and OpenBLAS's exit handlers have run (a crash at exit). The
@@ -90,10 +178,17 @@ static void load_python(void)
     int (*is_initialized)(void) = (int (*)(void))initialized;
     void (*initialize_ex)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "Py_InitializeEx");
     void* (*save_thread)(void) = (void* (*)(void))dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
-    if (!is_initialized() && initialize_ex != NULL && save_thread != NULL) {
+    if (!is_initialized()) {
+        if (initialize_ex == NULL || save_thread == NULL) {
+            snprintf(inner.error, sizeof inner.error, "the Python runtime lacks Py_InitializeEx/PyEval_SaveThread");
+            return -1;
+        }
         initialize_ex(0); /* 0: leave the importer's signal handlers alone */
+        int status = add_site_dirs();
         save_thread();
+        return status;
     }
+    return 0;
 }
 
 #define LOAD(name)                                                                                   \
@@ -125,7 +220,7 @@ static void load_inner(void)
     }
     memcpy(path, info.dli_fname, dir);
     memcpy(path + dir, INNER_NAME, sizeof INNER_NAME);
-    load_python();
+    if (load_python() != 0) return;
     inner.handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (inner.handle == NULL) {
         snprintf(inner.error, sizeof inner.error, "cannot load %s: %s", path, dlerror());
@@ -182,6 +277,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
 
 static void own_log(Shim* s, fmi2Status status, const char* message)
 {
+    if (s == NULL) return;
     forward_log(s, s->instance_name, status, status >= fmi2Error ? "logStatusError" : "logAll", message);
 }
 
@@ -203,8 +299,10 @@ static fmi2Status finish(Shim* s, fmi2Status st)
 }
 
 #define S ((Shim*)c)
+#define GUARD                        \
+    if (c == NULL) return fmi2Error; /* no instance: fmi2Instantiate failed and returned NULL */
 #define FORWARD(call) \
-    do { begin(S); return finish(S, call); } while (0)
+    do { GUARD begin(S); return finish(S, call); } while (0)
 
 static char* copy_string(const char* text)
 {
@@ -228,7 +326,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     pthread_once(&inner_once, load_inner);
     if (inner.handle == NULL) {
         if (functions && functions->logger)
-            functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal", "%s",
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError", "%s",
                               inner.error);
         return NULL;
     }
@@ -269,6 +367,7 @@ void fmi2FreeInstance(fmi2Component c)
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
+    GUARD
     (void)nCategories;
     (void)categories;
     S->logging_on = loggingOn == fmi2True;
@@ -321,6 +420,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate)
 {
+    GUARD
     begin(S);
     if (FMUstate == NULL) {
         own_log(S, fmi2Error, "fmi2GetFMUstate: FMUstate pointer is NULL");
@@ -335,6 +435,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate)
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
+    GUARD
     if (FMUstate == NULL) {
         own_log(S, fmi2Error, "fmi2SetFMUstate: FMUstate is NULL");
         return fmi2Error;
@@ -343,6 +444,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* FMUstate)
 {
+    GUARD
     if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
     begin(S);
     fmi2Status st = inner.FreeFMUstate(S->inner, FMUstate);
@@ -360,6 +462,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate* FMUstate)
 {
+    GUARD
     /* only states written by this FMU (same GUID) reach pythonfmu */
     size_t magic = sizeof STATE_MAGIC - 1, guid = strlen(S->guid);
     if (serializedState == NULL || size < magic + guid + 1 || memcmp(serializedState, STATE_MAGIC, magic) != 0 ||
@@ -377,18 +480,21 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative=false)");
     return fmi2Error;
 }
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2SetRealInputDerivatives is not supported (canInterpolateInputs=false)");
     return fmi2Error;
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2GetRealOutputDerivatives is not supported (maxOutputDerivativeOrder=0)");
     return fmi2Error;
 }
@@ -401,11 +507,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 }
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2CancelStep is not supported (canRunAsynchronuously=false)");
     return fmi2Error;
 }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* value)
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2GetStatus is not supported (the FMU never returns fmi2Pending)");
     return fmi2Error;
 }
@@ -415,11 +523,13 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real* 
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer* value)
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2GetIntegerStatus is not supported");
     return fmi2Error;
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean* value)
 {
+    GUARD
     if (s == fmi2Terminated && value != NULL) { /* the slave never asks to stop the simulation */
         *value = fmi2False;
         return fmi2OK;
@@ -429,6 +539,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String* value)
 {
+    GUARD
     own_log(S, fmi2Error, "fmi2GetStringStatus is not supported");
     return fmi2Error;
 }
