@@ -16,13 +16,27 @@ inertia, centrifugal tip tension, a tip force) is only approximated, and the err
 algebraically with n (about n^-3.5 with flow). The ``clamped`` basis is the admissible space of
 Rayleigh-Ritz, {p in P_(n+1): p(0) = p'(0) = 0}, which imposes only the geometric conditions and
 converges spectrally with tip loads; it is an option, not the seed's choice (docs/model.md).
+
+Stiff piezo layers (``piezo_stiffness = true``) make EI and the mass per length jump at the patch
+edges; the true deflection then has curvature kinks there, which no global polynomial has, and every
+basis above converges only algebraically. The ``patch`` basis is made for that case: the n lowest
+free-vibration modes of the actual non-rotating, flow-free structure (stepped EI and mass per length,
+tip mass), each computed by Rayleigh-Ritz in the space of C1 piecewise polynomials with breaks at the
+patch edges (degree ``n + PATCH_EXTRA_DEGREE`` per segment, only p(0) = p'(0) = 0 imposed), so
+value and slope are continuous and curvature may jump where EI does. Without a stiff patch it is the
+same construction on one segment: the uniform cantilever's (tip-mass) modes in a large admissible space.
 """
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.polynomial import Legendre, Polynomial
 
-BASES = ("seed", "modal", "clamped", "auto")
+BASES = ("seed", "modal", "clamped", "patch", "auto")
+#: polynomial degree per segment of the ``patch`` basis above n (the space the modes are computed in)
+PATCH_EXTRA_DEGREE = 8
 #: ``auto`` uses the seed's polynomials up to this many modes and the modal basis above.
 AUTO_SEED_MAX_MODES = 4
 
@@ -97,14 +111,156 @@ def _gram(funcs: list[Legendre], order: int) -> np.ndarray:
     return (vals * w) @ vals.T
 
 
-def trial_functions(n: int, basis: str = "auto") -> tuple[str, list[Legendre]]:
-    """Return (resolved basis name, polynomials) for n modes."""
+def trial_functions(n: int, basis: str = "auto", structure: "Structure | None" = None) -> tuple[str, list]:
+    """Return (resolved basis name, functions) for n modes.
+
+    The functions are numpy ``Legendre`` series on [0, 1] (``PiecewiseLegendre`` for ``patch``); all of
+    them support ``f(xi)``, ``f.deriv(m)``, ``f * g`` and ``f.integ(lbnd=0.0)``. ``structure`` (required
+    for ``patch``) gives the stepped section the patch modes are computed for.
+    """
     if basis not in BASES:
         raise ValueError(f"basis {basis!r} is not accepted; accepted: one of {', '.join(BASES)}")
     if basis == "auto":
         basis = "seed" if n <= AUTO_SEED_MAX_MODES else "modal"
+    if basis == "patch":
+        if structure is None:
+            raise ValueError("the patch basis needs the structure (EI, mass per length, patch edges, tip mass)")
+        return basis, patch_modes(n, structure)
     build = {"seed": seed_polynomials, "modal": modal_polynomials, "clamped": clamped_polynomials}[basis]
     return basis, build(n)
+
+
+# ---------------------------------------------------------------------------------------------------
+# piecewise polynomials and the patch basis
+class PiecewiseLegendre:
+    """A piecewise polynomial on [0, 1]: one ``Legendre`` series per segment [edges[i], edges[i+1]].
+
+    Evaluation at a break point takes the segment on its right (the last segment at xi = 1); the
+    functions of the patch basis are C1, so only derivatives of order >= 2 depend on that choice, and
+    the model evaluates those at interior (Gauss) points only.
+    """
+
+    def __init__(self, edges, pieces: list[Legendre]):
+        self.edges = np.asarray(edges, float)
+        self.pieces = list(pieces)
+
+    def __call__(self, xi):
+        xi = np.asarray(xi, float)
+        idx = np.clip(np.searchsorted(self.edges, xi, side="right") - 1, 0, len(self.pieces) - 1)
+        out = np.empty(xi.shape)
+        for i, piece in enumerate(self.pieces):
+            mask = idx == i
+            if np.any(mask):
+                out[mask] = piece(xi[mask])
+        return out
+
+    def deriv(self, m: int = 1) -> "PiecewiseLegendre":
+        return PiecewiseLegendre(self.edges, [p.deriv(m) for p in self.pieces])
+
+    def __mul__(self, other: "PiecewiseLegendre") -> "PiecewiseLegendre":
+        if not np.array_equal(self.edges, other.edges):
+            raise ValueError("piecewise polynomials on different segments")
+        return PiecewiseLegendre(self.edges, [a * b for a, b in zip(self.pieces, other.pieces)])
+
+    def __neg__(self) -> "PiecewiseLegendre":
+        return PiecewiseLegendre(self.edges, [-p for p in self.pieces])
+
+    def integ(self, lbnd: float = 0.0) -> "PiecewiseLegendre":
+        """The continuous antiderivative that vanishes at xi = 0."""
+        if lbnd != 0.0:
+            raise ValueError("only lbnd = 0 is supported")
+        pieces, value = [], 0.0
+        for a, b, p in zip(self.edges[:-1], self.edges[1:], self.pieces):
+            prim = p.integ(lbnd=a, k=[value])
+            pieces.append(prim)
+            value = float(prim(b))
+        return PiecewiseLegendre(self.edges, pieces)
+
+
+@dataclass(frozen=True)
+class Structure:
+    """A stepped cantilever on xi in [0, 1] for the patch basis (any consistent units).
+
+    ``edges``: segment ends 0 = e_0 < ... < e_S = 1; ``EI`` and ``mass`` (per unit length): one value
+    per segment; ``tip_mass``: a point mass at xi = 1 in units of (mass per length) x (length);
+    ``actuated``: the patch (xi_a, xi_b) whose layers bend the pipe, or None.
+    """
+
+    edges: tuple
+    EI: tuple
+    mass: tuple
+    tip_mass: float = 0.0
+    actuated: tuple | None = None  # (xi_a, xi_b) of the piezo patch, or None
+
+
+def patch_modes(n: int, structure: Structure) -> list[PiecewiseLegendre]:
+    """The n lowest modes of the stepped cantilever, by Ritz in C1 piecewise polynomials (docstring)."""
+    edges = np.asarray(structure.edges, float)
+    segs = len(edges) - 1
+    deg = n + PATCH_EXTRA_DEGREE
+    nc = deg + 1  # Legendre coefficients per segment
+    dom = [(edges[i], edges[i + 1]) for i in range(segs)]
+    unit = [[Legendre.basis(k, domain=list(d)) for k in range(nc)] for d in dom]
+    # constraints on the stacked coefficients: w(0) = w'(0) = 0, value and slope continuous at the breaks
+    rows = []
+    for order in (0, 1):
+        row = np.zeros(segs * nc)
+        row[:nc] = [(f.deriv(order) if order else f)(0.0) for f in unit[0]]
+        rows.append(row)
+    for i in range(1, segs):
+        for order in (0, 1):
+            row = np.zeros(segs * nc)
+            at = edges[i]
+            row[(i - 1) * nc:i * nc] = [(f.deriv(order) if order else f)(at) for f in unit[i - 1]]
+            row[i * nc:(i + 1) * nc] = [-(f.deriv(order) if order else f)(at) for f in unit[i]]
+            rows.append(row)
+    cons = np.array(rows)
+    _, sv, vt = np.linalg.svd(cons)
+    null = vt[len(rows):].T  # (segs*nc, dim)
+    # mass and stiffness of the raw basis, segment by segment (Gauss, exact for these polynomials)
+    xg, wg = np.polynomial.legendre.leggauss(nc + 2)
+    dim = null.shape[1]
+    M = np.zeros((dim, dim))
+    K = np.zeros((dim, dim))
+    for i, (a, b) in enumerate(dom):
+        x = a + (b - a) * 0.5 * (xg + 1.0)
+        w = (b - a) * 0.5 * wg
+        V = np.array([f(x) for f in unit[i]]).T @ null[i * nc:(i + 1) * nc]
+        C = np.array([f.deriv(2)(x) for f in unit[i]]).T @ null[i * nc:(i + 1) * nc]
+        M += structure.mass[i] * (V * w[:, None]).T @ V
+        K += structure.EI[i] * (C * w[:, None]).T @ C
+    tip = np.array([f(1.0) for f in unit[-1]]) @ null[(segs - 1) * nc:]
+    M += structure.tip_mass * np.outer(tip, tip)
+    from scipy.linalg import eigh
+
+    _, vec = eigh(K, M, subset_by_index=[0, n - 1])
+    if structure.actuated is not None and n >= 2:
+        # last function: the static shape of the patch's bending moment (curvature 1/EI on the patch, none
+        # elsewhere), M-orthogonalised against the n - 1 lowest modes: modal truncation augmentation, so the
+        # layers' static authority is exact and not approximated by a slowly converging modal sum
+        a, b = structure.actuated
+        xs, ws = gauss_segments(list(edges[1:-1]), nc + 2)
+        seg = np.clip(np.searchsorted(edges, xs, side="right") - 1, 0, segs - 1)
+        ei = np.asarray(structure.EI)[seg]
+        curv = np.where((xs > a) & (xs < b), 1.0 / ei, 0.0)
+        # least squares for its coefficients in the raw space: its curvature, with w(0) = w'(0) = 0 built in
+        C = np.zeros((len(xs), dim))
+        for i in range(segs):
+            mask = seg == i
+            C[mask] = np.array([f.deriv(2)(xs[mask]) for f in unit[i]]).T @ null[i * nc:(i + 1) * nc]
+        sq = np.sqrt(ws)
+        g, *_ = np.linalg.lstsq(C * sq[:, None], curv * sq, rcond=None)
+        V = vec[:, : n - 1]
+        g = g - V @ (V.T @ (M @ g))  # eigh's vectors are M-orthonormal
+        vec = np.column_stack([V, g])
+    funcs = []
+    for j in range(n):
+        c = null @ vec[:, j]
+        f = PiecewiseLegendre(edges, [Legendre(c[i * nc:(i + 1) * nc], domain=list(d)) for i, d in enumerate(dom)])
+        norm = math.sqrt(sum(float(((p * p).integ(lbnd=a))(b)) for p, (a, b) in zip(f.pieces, dom)))
+        scale = (1.0 if f(np.array([1.0]))[0] >= 0 else -1.0) / norm  # int_0^1 psi^2 = 1, tip value > 0
+        funcs.append(PiecewiseLegendre(edges, [p * scale for p in f.pieces]))
+    return funcs
 
 
 def gauss_segments(breaks: list[float], points_per_segment: int) -> tuple[np.ndarray, np.ndarray]:

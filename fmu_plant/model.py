@@ -42,6 +42,18 @@ class HubState(NamedTuple):
     Omega_dot: float  # hub acceleration (rad/s^2)
 
 
+def _structure(p: PlantParameters, breaks) -> _basis.Structure:
+    """The non-rotating, flow-free stepped cantilever the ``patch`` basis takes its modes from."""
+    edges = sorted({0.0, 1.0, *[b for b in breaks if 0.0 < b < 1.0]})
+    mid = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
+    xa, xb = (breaks + [0.0, 0.0])[:2] if breaks else (0.0, 0.0)
+    on = [xa < m < xb for m in mid]
+    mu = p.pipe_mass_per_length + p.fluid_mass_per_length
+    EI = tuple(p.EI + (p.piezo_EI if o and p.piezo_stiffness else 0.0) for o in on)
+    mass = tuple(mu + (p.piezo_mass_per_length if o else 0.0) for o in on)
+    return _basis.Structure(tuple(edges), EI, mass, p.m_tip / p.L, (xa, xb) if breaks else None)
+
+
 class PipeModel:
     """Pure numerical plant model: parameters and mode count in, residual/mass/outputs out (numpy only).
 
@@ -60,15 +72,19 @@ class PipeModel:
         self.n = n = int(n_modes)
         self.ndof = 2 * n
         self.n_channels = self.N_CHANNELS
-        self.basis, funcs = _basis.trial_functions(n, basis)
-        self._funcs = funcs
         L = p.L
-
-        # -- quadrature on [0, L], split at the patch edges so that piecewise data are integrated exactly
         xa = p.piezo_x0 / L
         xb = (p.piezo_x0 + p.piezo_length) / L
         breaks = [xa, xb] if p.has_piezo else []
-        xi, wxi = _basis.gauss_segments(breaks, 2 * n + 6)
+        self.basis, funcs = _basis.trial_functions(n, basis, _structure(p, breaks))
+        self._funcs = funcs
+
+        # -- quadrature on [0, L], split at the patch edges so that piecewise data are integrated exactly
+        # (for the piecewise patch basis, of degree n + PATCH_EXTRA_DEGREE, up to its quartic terms)
+        per_segment = 2 * n + 6
+        if self.basis == "patch":
+            per_segment = max(per_segment, 2 * (n + _basis.PATCH_EXTRA_DEGREE) - 1)
+        xi, wxi = _basis.gauss_segments(breaks, per_segment)
         x = L * xi
         w = L * wxi
         self.x_quad, self.w_quad = x, w

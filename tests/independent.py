@@ -336,3 +336,103 @@ def spinup_tip_history(L, EI, mu, r, omega_final, t_spinup, times, n_modes=6):
     sol = solve_ivp(rhs, (0.0, float(times[-1])), np.zeros(2 * n_modes), method="DOP853", t_eval=times,
                     rtol=1e-10, atol=1e-13, max_step=t_spinup / 50)
     return tip @ sol.y[:n_modes]
+
+
+# ------------------------------------------------------------------------------------------------
+# Stepped cantilever (piecewise-uniform EI and mass per length, e.g. a pipe under stiff piezo layers),
+# in the state y = (w, w', M, S) with the bending moment M = EI w'' (continuous across a step in EI):
+#
+#   w' = y1,  y1' = M / EI(x),  M' = S + T(x) w',  S' = q(x) - M U^2 M / EI(x) + mu(x) (Omega^2 + s w^2) w
+#
+# which is (EI w'')'' + M U^2 w'' - (T w')' - mu Omega^2 w = q, or, with q = 0, Omega = 0, U = 0,
+# s = 1, the free vibration M'' = mu w^2 w. Ends: w(0) = w'(0) = 0; M(L) = 0 and
+# S(L) + m_tip (Omega^2 + s w^2) w(L) = -P (S = M' - T w' is the lateral shear with the tension's part).
+# Static: segments integrated one after the other with solve_ivp (the tension varies along x);
+# superposition from (M, S)(0) = (1, 0) and (0, 1). Free vibration: exact segment transfer matrices.
+# ------------------------------------------------------------------------------------------------
+
+
+def _stepped_shoot(segments, m_tip, w2, Omega, r, MU2, q, rtol=1e-12):
+    """Tip states of the particular (load q) and the two homogeneous solutions; segments: (length, EI, mu)."""
+    Om2 = Omega * Omega
+    L = sum(s[0] for s in segments)
+    starts = np.cumsum([0.0] + [s[0] for s in segments])
+
+    def T(x):  # tension from the centrifugal load of everything outboard of x
+        t = m_tip * Om2 * (r + L)
+        for (length, _, mu), a in zip(segments, starts[:-1]):
+            lo, hi = max(a, x), a + length
+            if hi > lo:
+                t += mu * Om2 * (r * (hi - lo) + 0.5 * (hi * hi - lo * lo))
+        return t
+
+    y = np.zeros(12)
+    y[4 + 2] = 1.0
+    y[8 + 3] = 1.0
+    for (length, EI, mu), a in zip(segments, starts[:-1]):
+        def rhs(x, v, EI=EI, mu=mu):
+            out = np.empty(12)
+            Tx = T(x)
+            for j, forced in ((0, 1.0), (4, 0.0), (8, 0.0)):
+                w, w1, M, S = v[j:j + 4]
+                out[j:j + 4] = (w1, M / EI, S + Tx * w1, forced * q - MU2 * M / EI + mu * (Om2 + w2) * w)
+            return out
+
+        y = solve_ivp(rhs, (a, a + length), y, method="DOP853", rtol=rtol, atol=1e-30).y[:, -1]
+    tip = lambda j: np.array([y[j + 2], y[j + 3] + m_tip * (Om2 + w2) * y[j]])  # noqa: E731
+    return y, tip
+
+
+def stepped_static_tip(segments, m_tip=0.0, Omega=0.0, r=0.0, MU2=0.0, q=0.0, P=0.0) -> float:
+    """w(L) of the static BVP above (uniform load q per length, tip force P, both in +j)."""
+    y, tip = _stepped_shoot(segments, m_tip, 0.0, Omega, r, MU2, q)
+    A = np.column_stack([tip(4), tip(8)])
+    c = np.linalg.solve(A, -tip(0) + np.array([0.0, -P]))
+    return float(y[0] + c[0] * y[4] + c[1] * y[8])
+
+
+def stepped_frequencies(segments, m_tip=0.0, count=3, w_max=None, samples=600) -> list[float]:
+    """The lowest natural frequencies (rad/s) of the non-rotating stepped cantilever.
+
+    Free vibration has constant coefficients on each segment, so the transfer over a segment is the
+    matrix exponential of y' = A y (scipy.linalg.expm), exact; the 2x2 tip determinant of the two
+    solutions from the root is bracketed on a geometric grid and refined with brentq."""
+    from scipy.linalg import expm
+
+    def det(w):
+        y = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # (w, w', M, S) from (M, S)(0)
+        for length, EI, mu in segments:
+            A = np.array([[0, 1, 0, 0], [0, 0, 1 / EI, 0], [0, 0, 0, 1], [mu * w * w, 0, 0, 0]], float)
+            y = expm(A * length) @ y
+        tip = np.vstack([y[2], y[3] + m_tip * w * w * y[0]])
+        return tip[0, 0] * tip[1, 1] - tip[0, 1] * tip[1, 0]
+
+    if w_max is None:  # the bare-pipe cantilever's frequency of mode count + 2, with the softest section
+        L = sum(s[0] for s in segments)
+        ei = min(s[1] for s in segments)
+        mu = max(s[2] for s in segments)
+        w_max = ((count + 1.5) * math.pi) ** 2 * math.sqrt(ei / (mu * L**4))
+    grid = np.geomspace(w_max * 1e-3, w_max, samples)
+    vals = [det(w) for w in grid]
+    roots = []
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+        if fa == 0.0 or fa * fb < 0.0:
+            roots.append(brentq(det, a, b, xtol=1e-14, rtol=1e-14))
+            if len(roots) == count:
+                break
+    if len(roots) < count:
+        raise RuntimeError(f"found {len(roots)} of {count} frequencies below {w_max:g} rad/s")
+    return roots
+
+
+def tip_mass_cantilever_lambdas(R: float, count: int = 3) -> list[float]:
+    """Roots of 1 + cos l cosh l + l R (cos l sinh l - sin l cosh l) = 0, R = m_tip / (mu L)
+    (uniform cantilever with a tip mass; w = l^2 sqrt(EI / (mu L^4)))."""
+    f = lambda lam: (1 + math.cos(lam) * math.cosh(lam) + lam * R * (math.cos(lam) * math.sinh(lam)  # noqa: E731
+                                                                     - math.sin(lam) * math.cosh(lam))) / math.cosh(lam)
+    grid = np.linspace(0.1, (count + 1) * math.pi, 4000)
+    roots = []
+    for a, b in zip(grid[:-1], grid[1:]):
+        if f(a) * f(b) < 0:
+            roots.append(brentq(f, a, b, xtol=1e-15))
+    return roots[:count]

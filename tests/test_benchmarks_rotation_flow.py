@@ -93,10 +93,12 @@ CASES = {
 }
 
 
+@pytest.mark.parametrize("basis", ["clamped", "patch"])
 @pytest.mark.parametrize("name", CASES)
-def test_coriolis_deflection_absolute_end_velocity(name):
+def test_coriolis_deflection_absolute_end_velocity(name, basis):
+    """Both spectrally converging bases (patch without a patch: the tip-mass cantilever's own modes)."""
     p = case_params(*CASES[name])
-    w_model = model_tip(p)
+    w_model = model_tip(p, basis)
     w_exact = bvp_tip(p, coriolis_load(p), 0.0)
     assert w_exact < 0.0 and abs(w_exact) < 2e-3 * p.L  # lagging; small enough for the linear BVP
     assert abs(w_model / w_exact - 1.0) < RTOL, (name, w_model, w_exact, w_model / w_exact - 1.0)
