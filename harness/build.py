@@ -471,7 +471,32 @@ def run_build(args) -> int:
         for p in problems:
             print(f"    {p}")
             status = 1
+    try:
+        ssp = build_system_description(args.out, paths)
+    except BuildError as exc:
+        print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
+        return 2
+    if ssp is not None:
+        from .ssp import DEFAULT_SCENARIO
+
+        print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0, closed loop of the seed case "
+              f"{DEFAULT_SCENARIO} (pipe-cosim run --system {ssp})")
     return status
+
+
+def build_system_description(out_dir, built) -> Path | None:
+    """``out_dir/PipeControlSystem.ssp`` (harness/ssp.py) from the RotatingPipe and AdaptiveRobustController
+    FMUs just built (``built``: their paths), for the first seed case; None when this build did not make both."""
+    names = {Path(p).stem for p in built}
+    if not {"RotatingPipe", "AdaptiveRobustController"} <= names:
+        return None
+    from .errors import HarnessError
+    from .ssp import write_ssp
+
+    try:
+        return write_ssp(out_dir)
+    except HarnessError as exc:
+        raise BuildError(f"writing the SSP failed: {exc}") from None
 
 
 def add_build_arguments(parser) -> None:

@@ -6,6 +6,11 @@ controller's v_a on q) has its inputs set before its outputs are read; an algebr
 
 - Jacobi: at t_k all inputs are set from the outputs at t_k (in that order), then every FMU steps
   t_k -> t_k + h. For plant + feedthrough controller this is the monolithic runner's coupling exactly.
+- Jacobi, delayed (``jacobi-delayed``): at t_k every connected output is read before any input is set, so
+  each input gets the value its source had right after the step to t_k; a direct-feedthrough output (v_a)
+  then reaches its target one step late, computed from the inputs of t_(k-1). This is what OSP libcosim's
+  fixed-step algorithm does (outputs cached after each step, inputs applied before the next), kept to
+  compare with it (docs/harness.md, "SSP and libcosim").
 - Gauss-Seidel: the FMUs step one after the other (plant first, i.e. FMUs without feedthrough first);
   each one's inputs are set from its sources' current outputs just before it steps, so the controller
   sees the plant's fresh outputs at t_k + h.
@@ -22,7 +27,7 @@ from .errors import HarnessError
 from .timing import whole_steps
 from .system import _TYPE_CLASS, System
 
-ALGORITHMS = ("jacobi", "gauss-seidel")
+ALGORITHMS = ("jacobi", "gauss-seidel", "jacobi-delayed")
 
 
 @dataclass
@@ -141,9 +146,12 @@ class MasterAlgorithm:
         steppers = [inst.do_step for inst in instances]
         sample = recorder.sample if recorder is not None else None
         tick = max(1, n_steps // 200)
-        jacobi = self.algorithm == "jacobi"
+        jacobi = self.algorithm != "gauss-seidel"
         into = [[f for tr in self._into[n] for f in (tr.get, tr.set)] for n in self.order]
-        exchange = [f for tr in self._jacobi for f in (tr.get, tr.set)]
+        if self.algorithm == "jacobi-delayed":  # every output read before any input is set
+            exchange = [tr.get for tr in self._jacobi] + [tr.set for tr in self._jacobi]
+        else:
+            exchange = [f for tr in self._jacobi for f in (tr.get, tr.set)]
         for inst in instances:
             inst.time = t0
         for k in range(n_steps + 1):

@@ -18,6 +18,7 @@ from .fmi import FMUInstance
 from .master import ALGORITHMS, MasterAlgorithm
 from .recorder import Recorder
 from .scenarios import Scenario, load
+from .ssp import load_ssp
 from .system import System
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
@@ -91,8 +92,12 @@ def _rebuild_if_stale(model: str, path: Path) -> None:
 
 
 def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_dir: Path,
-                 settings=(), progress: bool = True, strict: bool = True) -> RunResult:
-    """One co-simulation; the time series so far is written to out_dir/timeseries.csv whatever happens."""
+                 settings=(), progress: bool = True, strict: bool = True, ssp=None) -> RunResult:
+    """One co-simulation; the time series so far is written to out_dir/timeseries.csv whatever happens.
+
+    ``ssp`` (a ``harness.ssp.SSPSystem``) replaces plant + controller by the SSP's components and
+    connections; its component ``ssp.plant`` is recorded.
+    """
     from tqdm import tqdm
 
     result = RunResult(scenario, Path(out_dir))
@@ -100,10 +105,12 @@ def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_
     instances = []
     recorder = None
     try:
-        instances.append(FMUInstance(plant_fmu, "plant"))
-        instances.append(FMUInstance(controller_fmu, "controller"))
-        plant = instances[0]
-        system = System(instances, unconnected=scenario.unconnected)
+        components = ssp.components if ssp is not None else [("plant", plant_fmu), ("controller", controller_fmu)]
+        for name, path in components:
+            instances.append(FMUInstance(path, name))
+        plant = next(inst for inst in instances if inst.name == (ssp.plant if ssp is not None else "plant"))
+        system = System(instances, connections=ssp.connections if ssp is not None else None,
+                        unconnected=scenario.unconnected)
         system.check()
         values = system.resolve_settings(scenario.settings(), strict=True)
         for inst, vals in system.resolve_settings(list(settings), strict=strict).items():
@@ -185,6 +192,7 @@ def run_command(args) -> int:
         for name in scenarios:
             print(name)
         return 0
+    ssp = None
     try:
         settings = [_parse_setting(s) for s in args.set or []]
         if args.master is not None and args.master not in ALGORITHMS:
@@ -194,6 +202,12 @@ def run_command(args) -> int:
         for flag, value in (("--step", args.step), ("--stop", args.stop)):
             if value is not None and not (math.isfinite(value) and value > 0):
                 raise ScenarioError(f"{flag} {value!r} is not accepted; accepted: a finite number > 0 s")
+        if getattr(args, "system", None) is not None:
+            if args.names or args.controller:
+                raise ScenarioError("--system FILE.ssp runs the system of the SSP file; it takes no scenario "
+                                    "names and no --controller")
+            ssp = load_ssp(args.system)
+            scenarios = {ssp.path.stem: system_scenario(ssp)}
         order = plan_runs(scenarios, args.names)
         requested = set(args.names or scenarios)
         fmu_dir = Path(args.fmu_dir)
@@ -215,20 +229,26 @@ def run_command(args) -> int:
         for s in runs:  # resolve (and build) every FMU before time zero of the first run
             for ref in (s.plant, s.controller):
                 if ref not in paths:
-                    paths[ref] = fmu_path(ref, fmu_dir)
+                    paths[ref] = fmu_path(ref, fmu_dir) if ssp is None else Path(ref)
     except HarnessError as exc:
         print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
+        if ssp is not None:
+            ssp.close()
         return 2
 
     out = Path(args.out)
     wall0 = time.perf_counter()
-    jobs = [(s, paths[s.plant], paths[s.controller], out / s.name, settings, s.name in requested) for s in runs]
+    jobs = [(s, paths[s.plant], paths[s.controller], out / s.name, settings, s.name in requested, ssp)
+            for s in runs]
     try:
         done = _run_all(jobs, args.jobs, progress=not args.no_progress)
     except KeyboardInterrupt:
         print("pipe-cosim run: interrupted; the time series recorded so far are in the scenario folders",
               file=sys.stderr)
         return 130
+    finally:
+        if ssp is not None:
+            ssp.close()
     status = 0
     _finish_all([(done[s.name], done.get(s.twin) if s.twin else None) for s in runs if s.name in done],
                 args.jobs, figures=not args.no_figures)
@@ -256,8 +276,8 @@ def run_command(args) -> int:
 
 
 def _run_one(job, progress=False) -> RunResult:
-    scenario, plant, controller, out_dir, settings, strict = job
-    result = run_scenario(scenario, plant, controller, out_dir, settings, progress=progress, strict=strict)
+    scenario, plant, controller, out_dir, settings, strict, ssp = job
+    result = run_scenario(scenario, plant, controller, out_dir, settings, progress=progress, strict=strict, ssp=ssp)
     print(f"{scenario.name}: {scenario.stop_time:g} s simulated in {result.wall_time:.1f} s wall"
           + (" (stopped by an error)" if result.error else "") + f" -> {out_dir}", file=sys.stderr, flush=True)
     return result
@@ -314,6 +334,17 @@ def _finish_all(pairs, n_jobs: int, figures: bool) -> None:
             result.metrics, result.figures = f.result()
 
 
+def system_scenario(ssp) -> Scenario:
+    """The run of an SSP's system as a scenario: named after the file, the SSD's step, stop time and parameter
+    values (the harness's defaults for what the SSD does not give: 1 ms step, 20 s, 10 ms output interval)."""
+    others = [Path(p).stem for n, p in ssp.components if n != ssp.plant]
+    plant = next(str(p) for n, p in ssp.components if n == ssp.plant)
+    kwargs = {"step": ssp.step, "stop_time": ssp.stop_time}
+    return Scenario(name=ssp.path.stem, controller=" + ".join(others) or "none", plant=plant,
+                    description=ssp.description or f"system of {ssp.path.name}", group="ssp",
+                    parameters=dict(ssp.parameters), **{k: v for k, v in kwargs.items() if v is not None})
+
+
 def _parse_setting(text: str) -> tuple[str, str]:
     name, sep, value = text.partition("=")
     if not sep or not name.strip() or not value.strip():
@@ -324,12 +355,16 @@ def _parse_setting(text: str) -> tuple[str, str]:
 def add_run_arguments(parser) -> None:
     parser.add_argument("names", nargs="*", metavar="NAME", help="scenarios to run (default: all); see --list")
     parser.add_argument("--list", action="store_true", help="print the scenario names, one per line, and exit")
+    parser.add_argument("--system", default=None, metavar="FILE.ssp",
+                        help="run the system of an SSP 1.0 file (e.g. dist/PipeControlSystem.ssp, written by "
+                             "pipe-cosim build) instead of scenarios")
     parser.add_argument("--scenarios", default=None, metavar="FILE",
                         help="scenarios file (default: the shipped harness/data/scenarios.json)")
     parser.add_argument("--controller", default=None, metavar="NAME|PATH.fmu",
                         help="controller FMU for the named scenarios: a model name in the FMU folder or a .fmu path")
     parser.add_argument("--master", default=None, metavar="ALGORITHM",
-                        help="master algorithm: jacobi or gauss-seidel (default: the scenario's, jacobi)")
+                        help="master algorithm: jacobi, gauss-seidel or jacobi-delayed (libcosim's fixed-step "
+                             "coupling; default: the scenario's, jacobi)")
     parser.add_argument("--step", type=float, default=None, metavar="H", help="communication step in s (default 0.001)")
     parser.add_argument("--stop", type=float, default=None, metavar="T", help="stop time in s (default: the scenario's)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE",
