@@ -130,7 +130,8 @@ def test_bad_ssp_files_exit_2_with_a_message(capsys, ssp_file, tmp_path, case, f
     elif case == "no-ssd":
         _rewrite(ssp_file, path, drop=("SystemStructure.ssd",))
     elif case == "unknown-fmu":
-        _rewrite(ssp_file, path, lambda t: t.replace("resources/AdaptiveRobustController.fmu", "resources/NoSuch.fmu"))
+        _rewrite(ssp_file, path,
+                 lambda t: t.replace("resources/AdaptiveRobustController.fmu", "resources/NoSuch.fmu"))
     elif case == "bad-port":
         _rewrite(ssp_file, path, lambda t: t.replace(ssd, ssd.replace('endConnector="q1[1]"', 'endConnector="q9[1]"')))
     elif case == "bad-component":
@@ -143,7 +144,8 @@ def test_bad_ssp_files_exit_2_with_a_message(capsys, ssp_file, tmp_path, case, f
             z.writestr("resources/plant.ssv", text.replace('name="U"', 'name="no_such"'))
     elif case == "transformation":
         _rewrite(ssp_file, path, lambda t: t.replace(
-            f"<ssd:Connection {ssd} />", f'<ssd:Connection {ssd}><ssc:LinearTransformation factor="2" /></ssd:Connection>'))
+            f"<ssd:Connection {ssd} />",
+            f'<ssd:Connection {ssd}><ssc:LinearTransformation factor="2" /></ssd:Connection>'))
     elif case == "not-xml":
         _rewrite(ssp_file, path, lambda t: t[: len(t) // 2])
     elif case == "with-names":
