@@ -232,7 +232,7 @@ def load_ssp(path) -> SSPSystem:
     path = Path(path)
     where = str(path)
     if not path.exists():
-        raise SSPError(f"SSP file {path} not found")
+        raise SSPError(f"SSP file {path} not found (pipe-cosim build writes dist/{SYSTEM_NAME}.ssp)")
     tmp = tempfile.mkdtemp(prefix="pipe-cosim-ssp-")
     system = SSPSystem(path.stem, path, _tmp=tmp)
     try:

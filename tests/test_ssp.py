@@ -135,7 +135,8 @@ def test_bad_ssp_files_exit_2_with_a_message(capsys, ssp_file, tmp_path, case, f
     elif case == "bad-port":
         _rewrite(ssp_file, path, lambda t: t.replace(ssd, ssd.replace('endConnector="q1[1]"', 'endConnector="q9[1]"')))
     elif case == "bad-component":
-        _rewrite(ssp_file, path, lambda t: t.replace(ssd, ssd.replace('endElement="controller"', 'endElement="nobody"')))
+        _rewrite(ssp_file, path,
+                 lambda t: t.replace(ssd, ssd.replace('endElement="controller"', 'endElement="nobody"')))
     elif case == "bad-parameter":
         with zipfile.ZipFile(ssp_file) as z:
             text = z.read("resources/plant.ssv").decode()
