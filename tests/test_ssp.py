@@ -74,6 +74,17 @@ def test_ssp_holds_the_ssd_the_fmus_and_the_seed_case_parameters(ssp_file, fmu_d
     assert load()[CASE].parameters == {"omega": 1.0, "U": 0.5, "piezo_stiffness": False}
 
 
+def test_ssd_and_ssv_validate_against_the_ssp_1_0_schemas(ssp_file, tmp_path):
+    from fmpy.ssp.ssd import read_ssd, read_ssv  # FMPy validates against the SSP 1.0 XSDs (lxml)
+
+    ssd = read_ssd(str(ssp_file), validate=True)
+    assert [c.name for c in ssd.system.elements] == ["plant", "controller"] and len(ssd.system.connections) == 14
+    with zipfile.ZipFile(ssp_file) as z:
+        z.extract("resources/plant.ssv", tmp_path)
+    pset = read_ssv(str(tmp_path / "resources" / "plant.ssv"), validate=True)
+    assert [p.name for p in pset.parameters] == ["omega", "U", "piezo_stiffness"]
+
+
 def test_build_writes_the_ssp_next_to_the_fmus(tmp_path, capsys):
     code = main(["build", "--out", str(tmp_path), "--model", "RotatingPipe", "--model", "AdaptiveRobustController"])
     out, err = capsys.readouterr()
