@@ -22,6 +22,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run the seed's scenarios (plant + controller FMUs): CSV, metrics, figures, report")
     add_run_arguments(run)
+    from .check import add_check_arguments
+
+    check = sub.add_parser("check", help="load and exercise FMI 2.0 co-simulation FMUs in child processes: "
+                                         "a pass/fail line per check")
+    add_check_arguments(check)
     return parser
 
 
@@ -41,5 +46,9 @@ def main(argv=None) -> int:
 
         args.argv = list(sys.argv[1:] if argv is None else argv)
         return run_command(args)
+    if args.command == "check":
+        from .check import run_check_command
+
+        return run_check_command(args)
     parser.print_help(sys.stderr)
     return 2
