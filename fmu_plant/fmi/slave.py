@@ -229,7 +229,18 @@ class GuardedSlave(Fmi2Slave):
         except Exception as exc:
             self._fail(self._internal(call, exc))
 
+    def _refused_in_mode(self, call: str, accepted: str, *modes: str) -> bool:
+        """Log fmi2Error and return True unless the instance is in one of ``modes`` (FMI 2.0 state machine)."""
+        if self._mode in modes:
+            return False
+        self._error(f"{call}: refused in mode {self._mode!r}; accepted: {accepted}")
+        return True
+
     def setup_experiment(self, start_time=0.0, *args, **kwargs):
+        if self._refused_in_mode("fmi2SetupExperiment", "after fmi2Instantiate or fmi2Reset, before "
+                                 "fmi2EnterInitializationMode", "instantiated"):
+            return
+
         def action():
             t0 = float(start_time)
             if not math.isfinite(t0):
@@ -238,9 +249,16 @@ class GuardedSlave(Fmi2Slave):
         self._guarded("fmi2SetupExperiment", action)
 
     def enter_initialization_mode(self, *args, **kwargs):
+        if self._refused_in_mode("fmi2EnterInitializationMode", "once, after fmi2Instantiate or fmi2Reset",
+                                 "instantiated"):
+            return
         self._mode = "initialization"
 
     def exit_initialization_mode(self, *args, **kwargs):
+        if self._refused_in_mode("fmi2ExitInitializationMode", "after fmi2EnterInitializationMode",
+                                 "initialization"):
+            return
+
         def action():
             self.initialize(self._start_time)
             self._time = self._start_time
