@@ -558,10 +558,16 @@ def _signal_text(returncode: int) -> str:
 
 
 def _tail(path: Path, lines: int = 6) -> str:
+    """What the dead child printed last; for a crash, faulthandler's message and the innermost frames."""
     try:
         text = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
     except OSError:
         return ""
+    fatal = [k for k, line in enumerate(text) if line.startswith("Fatal Python error")]
+    if fatal:
+        k = fatal[-1]
+        frames = [line.strip() for line in text[k + 1:] if line.strip().startswith("File ")]
+        return "\n".join([text[k], "most recent call first:"] + frames[:lines - 2])
     return "\n".join(text[-lines:])
 
 

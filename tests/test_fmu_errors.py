@@ -97,6 +97,28 @@ def test_a_tunable_change_is_checked_against_the_whole_parameter_set(plant):
     assert plant.get("U") == 0.5
 
 
+@pytest.mark.parametrize("model", ["RotatingPipe", "PassiveController"])
+def test_calls_in_the_wrong_state_are_refused(fmus, model):
+    """FMI 2.0 co-simulation state machine (section 4.2.4): fmi2SetupExperiment only after fmi2Instantiate or
+    fmi2Reset, fmi2EnterInitializationMode once, fmi2ExitInitializationMode only after it."""
+    inst = Instance(fmus[model], model)
+    expect_error(inst, inst.fmu.exitInitializationMode, "fmi2ExitInitializationMode: refused in mode 'instantiated'",
+                 "accepted: after fmi2EnterInitializationMode")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    expect_error(inst, inst.fmu.enterInitializationMode, "refused in mode 'initialization'",
+                 "accepted: once, after fmi2Instantiate or fmi2Reset")
+    inst.fmu.exitInitializationMode()
+    inst.step(1e-3)
+    expect_error(inst, lambda: inst.fmu.setupExperiment(startTime=0.0), "fmi2SetupExperiment: refused in mode "
+                 "'stepping'", "before fmi2EnterInitializationMode")
+    expect_error(inst, inst.fmu.enterInitializationMode, "refused in mode 'stepping'")
+    inst.step(1e-3)  # the refused calls changed nothing: the FMU's time is still 1 ms
+    inst.fmu.reset()
+    inst.initialize()
+    inst.close()
+
+
 # -- steps -------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf])
 def test_bad_step_size_is_rejected(plant, h):

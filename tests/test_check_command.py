@@ -1,0 +1,162 @@
+"""`pipe-cosim check`: our four FMUs pass every runtime check; a deliberately broken foreign FMU (plain
+pythonfmu, no status shim) is reported check by check, a segfault as a failed check with its signal, and the
+checker itself carries on; bad arguments exit with status 2."""
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmu_support import MODELS, built_fmus
+
+from harness.check import CHECK_IDS, LABELS
+from harness.cli import main as cli_main
+
+FAULTY = '''
+import ctypes
+import math
+import os
+import random
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class Faulty(Fmi2Slave):
+    """y integrates u; PIPECOSIM_TEST_FAULT=segfault|nan|random breaks it from the third step of an instance."""
+    author = "pipe-cosim tests"
+    description = "A deliberately broken FMU for the pipe-cosim check tests"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 1.0
+        self.y = 0.0
+        self.count = 0
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        fault = os.environ.get("PIPECOSIM_TEST_FAULT", "")
+        self.count += 1
+        if fault == "segfault" and self.count >= 3:
+            ctypes.string_at(0)  # reads address 0: SIGSEGV
+        if fault == "nan" and self.count >= 3:
+            self.y = math.nan
+        elif fault == "random":
+            self.y = random.random()
+        else:
+            self.y += self.u * step_size
+        return True
+'''
+
+LINE = re.compile(r"^  (PASS|FAIL|n/a )  (.*)$")
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    return built_fmus(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def faulty_fmu(tmp_path_factory) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    tmp = tmp_path_factory.mktemp("faulty")
+    script = tmp / "faulty.py"
+    script.write_text(FAULTY)
+    return FmuBuilder.build_FMU(script, dest=tmp / "out")
+
+
+def check(capsys, *argv) -> tuple[int, dict[str, tuple[str, str]], str]:
+    """Run `pipe-cosim check`; (exit status, {label: (mark, text)} of the last FMU, whole output)."""
+    status = cli_main(["check", *argv])
+    out = capsys.readouterr().out
+    lines = {}
+    for line in out.splitlines():
+        m = LINE.match(line)
+        if m:
+            label = next(v for v in sorted(LABELS.values(), key=len, reverse=True) if m.group(2).startswith(v))
+            lines[label] = (m.group(1).strip(), m.group(2)[len(label):])
+    return status, lines, out
+
+
+def test_our_four_fmus_pass_every_check(fmus, capsys):
+    status, _, out = check(capsys, *[str(fmus[m]) for m in MODELS])
+    assert status == 0, out
+    marks = [LINE.match(line).group(1).strip() for line in out.splitlines() if LINE.match(line)]
+    assert len(marks) == len(MODELS) * (len(CHECK_IDS) + 1), out  # + the process-exit line
+    not_applicable = [line for line in out.splitlines() if line.startswith("  n/a")]
+    assert marks.count("FAIL") == 0, out
+    # the only n/a: PassiveController has no fixed parameter; every capability is declared by all four
+    assert not_applicable == ["  n/a   wrong state: fmi2Set* of a fixed parameter after initialization "
+                              "(no fixed parameter with a start value)"], out
+    assert "bit-identical" in out and "fmi2Reset and a normal start worked afterwards" in out
+    assert f"pipe-cosim check: {len(MODELS)} FMU(s): {len(marks) - 1} passed, 0 failed, 1 n/a" in out
+
+
+def test_a_sound_foreign_fmu_without_state_functions(faulty_fmu, capsys, monkeypatch):
+    monkeypatch.delenv("PIPECOSIM_TEST_FAULT", raising=False)
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--step", "0.5")
+    for label in ("FMI 2.0 call sequence", "fmi2Reset restarts the FMU", "determinism (two fresh instances)",
+                  "finite outputs", "variable communication steps"):
+        assert lines[label][0] == "PASS", out
+    # pythonfmu's defaults: no FMU state functions declared
+    assert lines["fmi2GetFMUstate/fmi2SetFMUstate round trip"] == ("n/a", " (not declared: canGetAndSetFMUstate)")
+    assert lines["fmi2SerializeFMUstate/fmi2DeSerializeFMUstate into a fresh instance"][0] == "n/a"
+    # a plain pythonfmu slave steps before initialization: the checker says so
+    assert lines["wrong state: fmi2DoStep before initialization"] == (
+        "FAIL", ": fmi2DoStep returned fmi2OK; expected fmi2Error"), out
+    assert status == 1
+
+
+def test_nan_and_nondeterminism_are_reported(faulty_fmu, capsys, monkeypatch):
+    monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "nan")
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--step", "0.5", "--only", "sequence",
+                               "--only", "finite")
+    assert status == 1
+    assert lines["FMI 2.0 call sequence"][0] == "PASS", out
+    assert lines["finite outputs"] == ("FAIL", ": y = nan at t = 1.5 s"), out  # 3rd step of 0.5 s from 0
+    monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "random")
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--step", "0.5", "--only", "sequence", "--only", "reset",
+                               "--only", "determinism")
+    assert status == 1
+    assert lines["fmi2Reset restarts the FMU"][0] == "FAIL" and "not the first run again" in out, out
+    assert lines["determinism (two fresh instances)"][0] == "FAIL", out
+    assert "a second fresh instance with the same inputs gives other outputs: differ at t = 0.5 s" in out
+
+
+def test_a_segfault_fails_the_check_and_the_checker_carries_on(faulty_fmu, capsys, monkeypatch):
+    monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "segfault")
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--only", "sequence", "--only",
+                               "wrong-dostep-instantiated", "--only", "finite")
+    assert status == 1
+    mark, text = lines["FMI 2.0 call sequence"]
+    assert mark == "FAIL" and "the FMU process died with signal SIGSEGV" in text and "during this check" in text, out
+    assert "faulty.py" in out  # the child's Python stack (faulthandler) names the line of the FMU's code
+    # the next check ran in a new child process: a plain pythonfmu slave accepts the early step
+    assert lines["wrong state: fmi2DoStep before initialization"][0] == "FAIL"
+    assert "returned fmi2OK" in lines["wrong state: fmi2DoStep before initialization"][1]
+    assert lines["finite outputs"][0] == "FAIL" and "SIGSEGV" in lines["finite outputs"][1]
+    assert "Faulty.fmu: 0 passed, 3 failed" in out or "Faulty.fmu: 1 passed, 3 failed" in out, out  # exit line
+
+
+def test_bad_arguments_exit_with_status_2(fmus, tmp_path, capsys):
+    assert cli_main(["check", str(tmp_path / "missing.fmu")]) == 2
+    assert "missing.fmu: file not found" in capsys.readouterr().err
+    text = tmp_path / "text.fmu"
+    text.write_text("not a zip")
+    assert cli_main(["check", str(text)]) == 2
+    assert "not an FMU (not a ZIP archive)" in capsys.readouterr().err
+    me_only = tmp_path / "me.fmu"  # our plant's archive with a model description for model exchange only
+    with zipfile.ZipFile(fmus["RotatingPipe"]) as src, zipfile.ZipFile(me_only, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb"<CoSimulation [^>]*/>", b'<ModelExchange modelIdentifier="RotatingPipe"/>', data)
+            dst.writestr(item, data)
+    assert cli_main(["check", str(me_only)]) == 2
+    assert "not a co-simulation FMU" in capsys.readouterr().err
+    assert cli_main(["check", str(fmus["PassiveController"]), "--steps", "1"]) == 2
+    assert "--steps 1 is not accepted; accepted: an integer in [2, 100000]" in capsys.readouterr().err
+    assert cli_main(["check", str(fmus["PassiveController"]), "--step", "-1"]) == 2
+    assert "--step -1.0 is not accepted" in capsys.readouterr().err
