@@ -48,8 +48,11 @@ PYTHON_REQUIREMENT = ">=3.10"
 BUNDLED_TOPS = ("fmu_plant", "fmu_controller", "pythonfmu")
 SHIM_SOURCE = Path(__file__).with_name("native") / "fmi2_status_shim.c"
 INNER_LIBRARY = "libpythonfmu-export.so"  # INNER_NAME in the shim
-SEED = ("M. Khajehpour and V. Azadi, \"Vibration suppression of a rotating flexible cantilever pipe conveying "
+SEED = ("S. Khajehpour and V. Azadi, \"Vibration suppression of a rotating flexible cantilever pipe conveying "
         "fluid using piezoelectric layers\", Latin American Journal of Solids and Structures 12 (2015) 1042-1060")
+AUTHOR = "pipe-cosim developers"
+LICENSE = "MIT"
+COPYRIGHT = "Copyright (c) 2026 pipe-cosim developers"  # as in LICENSE
 
 
 class BuildError(RuntimeError):
@@ -208,7 +211,10 @@ def _types_element(ports):
 def extend_model_description(root: ET.Element, ports, description: str) -> ET.Element:
     """pythonfmu's model description with units, types, ranges, exact starts and the ModelStructure."""
     root.set("description", description)
+    root.set("author", AUTHOR)
     root.set("version", PROJECT_VERSION)
+    root.set("copyright", COPYRIGHT)
+    root.set("license", LICENSE)
     root.set("generationTool", f"pipe-cosim {PROJECT_VERSION} build ({root.get('generationTool')})")
     cosim = root.find("CoSimulation")
     at = list(root).index(cosim) + 1
@@ -267,8 +273,14 @@ def _documentation(model: str, instance, ports, n_modes: int, tag: str, guid: st
         rows.append(f"<h3>{e(group)}</h3>\n<table>\n<tr><th>name</th><th>causality</th><th>variability</th>"
                     "<th>type</th><th>unit</th><th>start / default</th><th>description</th></tr>")
         for p in members:
-            start = "" if p.start is None else (p.enumeration.items[p.start - 1] + f" ({p.start})"
-                                                 if p.enumeration else repr(p.start))
+            if p.start is None:
+                start = ""
+            elif p.enumeration:
+                start = p.enumeration.items[p.start - 1] + f" ({p.start})"
+            elif p.type == "Boolean":
+                start = "true" if p.start else "false"  # as in the model description
+            else:
+                start = repr(p.start)
             rows.append(f"<tr><td><code>{e(p.name)}</code></td><td>{e(p.causality)}</td><td>{e(p.variability)}</td>"
                         f"<td>{e(p.type)}</td><td>{e(p.unit or '')}</td><td>{e(start)}</td>"
                         f"<td>{e(p.description)}</td></tr>")
@@ -295,6 +307,7 @@ td,th{{border:1px solid #bbb;padding:2px 6px;vertical-align:top;text-align:left}
 Number of trial functions: <b>n = {n_modes}</b> for each of the stretch s and the lateral deflection w2 (fixed per
 build; constant variable <code>n_modes</code>). GUID <code>{e(guid)}</code>; bundled code package
 <code>pipecosim_{e(tag)}</code>.</p>
+<p>Author: {e(AUTHOR)}. Version {e(PROJECT_VERSION)}. License: {e(LICENSE)}. {e(COPYRIGHT)}.</p>
 <h2>Requirements</h2>
 <p>Python {e(PYTHON_REQUIREMENT)} with {e(reqs)} (<code>resources/requirements.txt</code>) in the importing process;
 the FMU carries its own copy of the project code and of PythonFMU's Python package. Binaries: linux64
@@ -312,6 +325,11 @@ fmi2SetFMUstate.</li>
 <li>fmi2GetFMUstate/fmi2SetFMUstate save and restore the whole state (variables, integrator or control-law internals)
 as deep copies; fmi2SerializeFMUstate writes it as bytes (header with the GUID, then JSON with exact floats).</li>
 <li>Fixed parameters can be set up to fmi2ExitInitializationMode, tunable ones also between steps.</li>
+<li>Calls the FMI 2.0 co-simulation state machine does not allow give {status}: fmi2DoStep before
+fmi2ExitInitializationMode or after fmi2Terminate, fmi2SetupExperiment after fmi2EnterInitializationMode, a second
+fmi2EnterInitializationMode, fmi2ExitInitializationMode without it. <code>pipe-cosim check</code> exercises these
+calls, the call sequence, determinism, the FMU state functions and variable steps at run time.</li>
+<li>Capabilities: {", ".join(f"{k}={str(v).lower()}" for k, v in _model_options().items())}.</li>
 </ul>
 <h2>Variables</h2>
 {chr(10).join(rows)}

@@ -2,7 +2,10 @@
 what each FMU carries (bundled code under a unique name, requirements, documentation, binaries)."""
 from __future__ import annotations
 
+import importlib.metadata
+import re
 import zipfile
+from html.parser import HTMLParser
 from pathlib import Path
 
 import fmpy
@@ -137,6 +140,88 @@ def test_fmu_carries_its_code_requirements_documentation_and_binaries(fmus, mode
         assert f"<code>{v.name}</code>" in doc
     assert "Khajehpour" in doc and "Latin American Journal of Solids and Structures" in doc
     assert "numpy" in doc and f"n = {N_MODES}" in doc and md.guid in doc and package in xml
+
+
+class _Tables(HTMLParser):
+    """Every table row of an HTML page as its cells' text, and the page's whole text."""
+
+    def __init__(self):
+        super().__init__()
+        self.rows, self.text, self._row, self._cell = [], [], None, None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "tr":
+            self._row = []
+        elif tag in ("td", "th") and self._row is not None:
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self._row.append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "tr" and self._row is not None:
+            self.rows.append(self._row)
+            self._row = None
+
+    def handle_data(self, data):
+        self.text.append(data)
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED_CITATION = ('S. Khajehpour and V. Azadi, "Vibration suppression of a rotating flexible cantilever pipe conveying '
+                 'fluid using piezoelectric layers", Latin American Journal of Solids and Structures 12 (2015) 1042-1060')
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_documentation_page_and_metadata_are_complete(fmus, model):
+    """documentation/index.html: every variable with causality, variability, type, unit, start and description as in
+    the model description; requirements; the seed's citation; the metadata (author, version, license, copyright)."""
+    with zipfile.ZipFile(fmus[model]) as z:
+        page = z.read("documentation/index.html").decode()
+        requirements = [r for r in z.read("resources/requirements.txt").decode().splitlines()
+                        if r and not r.startswith("#")]
+    parsed = _Tables()
+    parsed.feed(page)
+    text = " ".join("".join(parsed.text).split())
+    rows = {r[0]: r for r in parsed.rows if len(r) == 7 and r[0] != "name"}
+    md = read_model_description(str(fmus[model]))
+    assert set(rows) == {v.name for v in md.modelVariables}
+    for v in md.modelVariables:
+        name, causality, variability, typ, unit, start, description = rows[v.name]
+        assert (causality, variability, typ) == (v.causality, v.variability, v.type), v.name
+        assert unit == (v.unit or ""), v.name
+        assert description == " ".join(v.description.split()), v.name
+        if v.start is None:
+            assert start == "", v.name
+        elif v.type == "Real":
+            assert float(start) == float(v.start), v.name
+        elif v.type == "Integer":
+            assert int(start) == int(v.start), v.name
+        elif v.type == "Boolean":
+            assert start == v.start, v.name  # "true" / "false"
+        elif v.type == "Enumeration":
+            k = int(v.start)
+            assert start == f"{v.declaredType.items[k - 1].name} ({k})", v.name
+        else:
+            assert start == repr(v.start), v.name
+    assert all(v.unit for v in md.modelVariables if v.type == "Real" and v.causality == "parameter")
+    for r in requirements:
+        assert r in text, r
+    assert "Python >=3.10" in text and SEED_CITATION in text
+    # metadata: the package's version, the LICENSE file's license and copyright line
+    version = re.search(r'^version = "([^"]+)"', (ROOT / "pyproject.toml").read_text(), re.M).group(1)
+    license_lines = (ROOT / "LICENSE").read_text().splitlines()
+    copyright_line = next(line for line in license_lines if line.startswith("Copyright"))
+    assert license_lines[0] == "MIT License"
+    root = model_xml(fmus[model])
+    assert root.get("author") == "pipe-cosim developers"
+    assert root.get("version") == version == importlib.metadata.version("pipe-cosim")
+    assert root.get("license") == "MIT" and root.get("copyright") == copyright_line
+    assert root.get("generationTool").startswith(f"pipe-cosim {version} build (PythonFMU ")
+    assert len(root.get("description")) > 40 and " ".join(root.get("description").split()) in text
+    assert (f"Author: pipe-cosim developers. Version {version}. License: MIT. {copyright_line}." in text)
 
 
 def test_build_command_with_other_mode_count(tmp_path):
