@@ -121,7 +121,7 @@ def _status_name(status) -> str:
 class Exerciser:
     """Runs the checks on one FMU in this process."""
 
-    def __init__(self, path: Path, steps: int, step: float | None, rtol: float):
+    def __init__(self, path: Path, steps: int, step: float | None, rtol: float, settings: dict | None = None):
         from fmpy import read_model_description
 
         from .fmi import read_variables
@@ -144,6 +144,7 @@ class Exerciser:
         self.h = step
         self.n = steps
         self.rtol = rtol
+        self.settings = dict(settings or {})  # --set: values instead of start values (inputs held)
         v = self.variables.values()
         self.real_outputs = [x.name for x in v if x.causality == "output" and x.type == "Real"]
         self.other_outputs = [x.name for x in v if x.causality == "output" and x.type in
@@ -175,8 +176,13 @@ class Exerciser:
         """Setup, initialization with every parameter and input at its start value."""
         inst.setup_experiment(self.t0 if t0 is None else t0)
         inst.enter_initialization_mode()
-        inst.set_values({n: self.variables[n].start for n in self.parameters + self.inputs})
+        names = self.parameters + self.inputs
+        inst.set_values({n: self.value(n) for n in names + [n for n in self.settings if n not in names]})
         inst.exit_initialization_mode()
+
+    def value(self, name: str):
+        """The value a parameter or input is set to: its --set value, else its start value."""
+        return self.settings.get(name, self.variables[name].start)
 
     def _buffers(self, inst):
         b = {"real": inst.buffer(self.real_outputs) if self.real_outputs else None,
@@ -189,7 +195,7 @@ class Exerciser:
         if b["in"] is not None:
             vrs, vals = b["in"]
             for k, n in enumerate(self.real_inputs):
-                vals[k] = float(self.variables[n].start)
+                vals[k] = float(self.value(n))
         return b
 
     def record(self, inst, run: Run, t: float, b) -> None:
@@ -255,8 +261,9 @@ class Exerciser:
         self.free(inst)
         return (f"instantiate, setup, initialization, {self.n} steps of {self.h!r} s, reset, again, terminate, "
                 f"reset, again, terminate, free: every call fmi2OK ({len(self.parameters)} parameters and "
-                f"{len(self.inputs)} inputs set to their start values, {len(run1.reals[0]) + len(run1.others[0])} "
-                "outputs read at every point)")
+                f"{len(self.inputs)} inputs set to their start values"
+                + (f" or, {len(self.settings)} of them, to the --set values" if self.settings else "")
+                + f", {len(run1.reals[0]) + len(run1.others[0])} outputs read at every point)")
 
     def check_reset(self) -> str:
         if "run3" not in self.cache:
@@ -516,12 +523,13 @@ def child_main(argv) -> int:
     p.add_argument("--steps", type=int, required=True)
     p.add_argument("--step", type=float, default=None)
     p.add_argument("--rtol", type=float, required=True)
+    p.add_argument("--settings", default="{}")
     a = p.parse_args(argv)
     with open(a.results, "a", encoding="utf-8") as out:
         def emit(**event):
             out.write(json.dumps(event) + "\n")
             out.flush()
-        ex = Exerciser(Path(a.child), a.steps, a.step, a.rtol)
+        ex = Exerciser(Path(a.child), a.steps, a.step, a.rtol, json.loads(a.settings))
         for cid in a.only.split(","):
             emit(id=cid, event="start")
             try:
@@ -572,7 +580,7 @@ def _tail(path: Path, lines: int = 6) -> str:
 
 
 def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None, rtol: float = DEFAULT_RTOL,
-               timeout: float = DEFAULT_TIMEOUT, only=CHECK_IDS) -> list[Result]:
+               timeout: float = DEFAULT_TIMEOUT, only=CHECK_IDS, settings: dict | None = None) -> list[Result]:
     """Every check on one FMU, in child processes; a child that dies costs the check it was running."""
     root = str(Path(__file__).resolve().parent.parent)
     env = dict(os.environ)
@@ -590,6 +598,8 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
                    "--only", ",".join(todo), "--steps", str(steps), "--rtol", repr(rtol)]
             if step is not None:
                 cmd += ["--step", repr(step)]
+            if settings:
+                cmd += ["--settings", json.dumps(settings)]
             with open(stderr, "wb") as err:
                 proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=err, stderr=err, env=env,
                                         cwd=tmp)
@@ -652,6 +662,36 @@ def _fmu_problem(path: Path) -> str | None:
     return None
 
 
+def _settings(texts, paths) -> tuple[dict, list[str]]:
+    """--set NAME=VALUE per FMU ({path: {name: value}}), and the problems (unknown names, bad values)."""
+    from fmpy import read_model_description
+
+    from .fmi import FMUInstance, read_variables
+
+    per_fmu = {path: {} for path in paths}
+    problems = []
+    variables = {path: read_variables(read_model_description(str(path))) for path in paths}
+    for text in texts:
+        name, sep, value = (x.strip() for x in text.partition("="))
+        if not sep or not name or not value:
+            problems.append(f"--set {text!r} is not accepted; accepted: NAME=VALUE")
+            continue
+        having = [path for path in paths if name in variables[path]
+                  and variables[path][name].causality in ("input", "parameter")
+                  and variables[path][name].variability != "constant"]
+        if not having:
+            problems.append(f"--set {name}: no FMU given has an input or a parameter {name!r}; accepted: the name "
+                            "of an input or a fixed or tunable parameter of at least one FMU")
+        for path in having:
+            converter = FMUInstance.__new__(FMUInstance)  # convert() reads only the variables and the name
+            converter.variables, converter.name = variables[path], path.name
+            try:
+                per_fmu[path][name] = converter.convert(name, value)
+            except HarnessError as exc:
+                problems.append(f"--set {name}: {exc}")
+    return per_fmu, problems
+
+
 def add_check_arguments(parser) -> None:
     parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 co-simulation FMUs to check")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, metavar="N",
@@ -664,6 +704,9 @@ def add_check_arguments(parser) -> None:
                              f"runs at 2 h and h/4, relative to each output's largest magnitude (default {DEFAULT_RTOL:g})")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
                         help=f"seconds a child process may take before it is killed (default {DEFAULT_TIMEOUT:g})")
+    parser.add_argument("--set", action="append", metavar="NAME=VALUE",
+                        help="set this input or parameter instead of its start value in every FMU that has it "
+                             "(inputs are held); repeatable")
     parser.add_argument("--only", action="append", choices=CHECK_IDS, metavar="CHECK",
                         help="run only this check (repeatable): " + ", ".join(CHECK_IDS))
 
@@ -678,6 +721,10 @@ def run_check_command(args) -> int:
             problems.append(f"{flag} {value!r} is not accepted; accepted: a finite number > 0")
     paths = [Path(p) for p in args.fmus]
     problems += [p for p in (_fmu_problem(path) for path in paths) if p]
+    settings = {}
+    if not problems:
+        settings, more = _settings(args.set or [], paths)
+        problems += more
     if problems:
         for p in problems:
             print(f"pipe-cosim check: error: {p}", file=sys.stderr)
@@ -691,7 +738,7 @@ def run_check_command(args) -> int:
         print(f"{path}: {md.modelName} (FMI {md.fmiVersion} co-simulation, generated by "
               f"{md.generationTool or 'an unnamed tool'})", flush=True)
         wall = time.perf_counter()
-        results = run_checks(path, args.steps, args.step, args.rtol, args.timeout, only)
+        results = run_checks(path, args.steps, args.step, args.rtol, args.timeout, only, settings[path])
         counts = {"pass": 0, "fail": 0, "n/a": 0}
         for r in results:
             counts[r.status] += 1

@@ -81,7 +81,8 @@ def check(capsys, *argv) -> tuple[int, dict[str, tuple[str, str]], str]:
 
 
 def test_our_four_fmus_pass_every_check(fmus, capsys):
-    status, _, out = check(capsys, *[str(fmus[m]) for m in MODELS])
+    # the controllers see a deflected, moving pipe (inputs held): unsaturated, non-zero outputs; the adaptive one adapts
+    status, _, out = check(capsys, *[str(fmus[m]) for m in MODELS], "--set", "q2[1]=1e-4", "--set", "q2_dot[1]=1e-3")
     assert status == 0, out
     marks = [LINE.match(line).group(1).strip() for line in out.splitlines() if LINE.match(line)]
     assert len(marks) == len(MODELS) * (len(CHECK_IDS) + 1), out  # + the process-exit line
@@ -91,6 +92,7 @@ def test_our_four_fmus_pass_every_check(fmus, capsys):
     assert not_applicable == ["  n/a   wrong state: fmi2Set* of a fixed parameter after initialization "
                               "(no fixed parameter with a start value)"], out
     assert "bit-identical" in out and "fmi2Reset and a normal start worked afterwards" in out
+    assert out.count("12 inputs set to their start values or, 2 of them, to the --set values") == 3  # controllers
     assert f"pipe-cosim check: {len(MODELS)} FMU(s): {len(marks) - 1} passed, 0 failed, 1 n/a" in out
 
 
@@ -158,5 +160,9 @@ def test_bad_arguments_exit_with_status_2(fmus, tmp_path, capsys):
     assert "not a co-simulation FMU" in capsys.readouterr().err
     assert cli_main(["check", str(fmus["PassiveController"]), "--steps", "1"]) == 2
     assert "--steps 1 is not accepted; accepted: an integer in [2, 100000]" in capsys.readouterr().err
+    assert cli_main(["check", str(fmus["RotatingPipe"]), "--set", "q2[1]=0.1"]) == 2  # an output of the plant
+    assert "no FMU given has an input or a parameter 'q2[1]'" in capsys.readouterr().err
+    assert cli_main(["check", str(fmus["RotatingPipe"]), "--set", "U=fast"]) == 2
+    assert "value 'fast' for RotatingPipe.fmu.U is not accepted; accepted: a number" in capsys.readouterr().err
     assert cli_main(["check", str(fmus["PassiveController"]), "--step", "-1"]) == 2
     assert "--step -1.0 is not accepted" in capsys.readouterr().err
