@@ -242,22 +242,27 @@ class Exerciser:
         return self.cache["run1"]
 
     # -- checks ---------------------------------------------------------------------------------------
+    @staticmethod
+    def reset(inst) -> None:
+        inst.call("fmi2Reset")
+        inst._state = "instantiated"  # FMUInstance.close terminates only a stepping instance
+
+    @staticmethod
+    def terminate(inst) -> None:
+        inst.call("fmi2Terminate")
+        inst._state = "terminated"
+
     def check_sequence(self) -> str:
         inst = self.new()
         self.start(inst)
         run1 = self.cache["run1"] = self.steps(inst, self.uniform())
-        inst.call("fmi2Reset")
-        inst._state = "instantiated"
-        self.start(inst)
-        self.cache["run2"] = self.steps(inst, self.uniform())
-        inst.call("fmi2Terminate")
-        inst._state = "terminated"
-        inst.call("fmi2Reset")
-        inst._state = "instantiated"
-        self.start(inst)
-        self.cache["run3"] = self.steps(inst, self.uniform())
-        inst.call("fmi2Terminate")
-        inst._state = "terminated"
+        for key, terminate_first in (("run2", False), ("run3", True)):
+            if terminate_first:
+                self.terminate(inst)
+            self.reset(inst)
+            self.start(inst)
+            self.cache[key] = self.steps(inst, self.uniform())
+        self.terminate(inst)
         self.free(inst)
         return (f"instantiate, setup, initialization, {self.n} steps of {self.h!r} s, reset, again, terminate, "
                 f"reset, again, terminate, free: every call fmi2OK ({len(self.parameters)} parameters and "
@@ -303,8 +308,7 @@ class Exerciser:
             raise CheckFailed(f"{call} returned {_status_name(status)}; expected fmi2Error")
         inst.take_messages()
         try:
-            inst.call("fmi2Reset")
-            inst._state = "instantiated"
+            self.reset(inst)
             self.start(inst)
             self.steps(inst, [0, 1])
         except FMUCallError as exc:
@@ -358,8 +362,7 @@ class Exerciser:
         def terminated(inst):
             self.start(inst)
             self.steps(inst, [0, 1])
-            inst.call("fmi2Terminate")
-            inst._state = "terminated"
+            self.terminate(inst)
         return self._wrong(terminated, "fmi2DoStep", self.t0 + self.h, self.h, 1)
 
     def check_wrong_negative_step(self):
@@ -371,15 +374,9 @@ class Exerciser:
             raise NotApplicable(f"not declared: {', '.join(missing)}")
 
     def check_state(self) -> str:
-        from fmpy.fmi2 import fmi2FMUstate
-
         self._needs("canGetAndSetFMUstate")
         k1 = self.n // 2
-        inst = self.new()
-        self.start(inst)
-        head = self.steps(inst, self.uniform(0, k1))
-        state = fmi2FMUstate()
-        inst.call("fmi2GetFMUstate", ctypes.byref(state))
+        inst, head, state = self._saved_at(k1)
         first = self.steps(inst, self.uniform(k1), self._continuing(head), rewind=True)
         inst.call("fmi2SetFMUstate", state)
         again = Run()
@@ -399,6 +396,17 @@ class Exerciser:
         return (f"state at t1 = {head.times[-1]!r} s, {self.n - k1} steps to t2, restored, the same steps again: "
                 "bit-identical")
 
+    def _saved_at(self, k1: int):
+        """A fresh instance stepped to t0 + k1 h, its run so far, and its fmi2GetFMUstate there."""
+        from fmpy.fmi2 import fmi2FMUstate
+
+        inst = self.new()
+        self.start(inst)
+        head = self.steps(inst, self.uniform(0, k1))
+        state = fmi2FMUstate()
+        inst.call("fmi2GetFMUstate", ctypes.byref(state))
+        return inst, head, state
+
     @staticmethod
     def _continuing(head: Run) -> Run:
         """A run that starts with the last point of ``head``."""
@@ -409,11 +417,7 @@ class Exerciser:
 
         self._needs("canGetAndSetFMUstate", "canSerializeFMUstate")
         k1 = self.n // 2
-        inst = self.new()
-        self.start(inst)
-        head = self.steps(inst, self.uniform(0, k1))
-        state = fmi2FMUstate()
-        inst.call("fmi2GetFMUstate", ctypes.byref(state))
+        inst, head, state = self._saved_at(k1)
         size = ctypes.c_size_t()
         inst.call("fmi2SerializedFMUstateSize", state, ctypes.byref(size))
         buf = ctypes.create_string_buffer(size.value)
@@ -594,7 +598,8 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
             attempt += 1
             results = Path(tmp) / f"results{attempt}.jsonl"
             stderr = Path(tmp) / f"stderr{attempt}.txt"
-            cmd = [sys.executable, "-m", "harness.check", "--child", str(Path(path).resolve()), "--results", str(results),
+            cmd = [sys.executable, "-m", "harness.check", "--child", str(Path(path).resolve()),
+                   "--results", str(results),
                    "--only", ",".join(todo), "--steps", str(steps), "--rtol", repr(rtol)]
             if step is not None:
                 cmd += ["--step", repr(step)]
@@ -701,7 +706,8 @@ def add_check_arguments(parser) -> None:
                              "(stopTime - startTime)/N, else 0.001)")
     parser.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="R",
                         help="variable-step check: accepted deviation from the uniform run beyond that of uniform "
-                             f"runs at 2 h and h/4, relative to each output's largest magnitude (default {DEFAULT_RTOL:g})")
+                             "runs at 2 h and h/4, relative to each output's largest magnitude "
+                             f"(default {DEFAULT_RTOL:g})")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
                         help=f"seconds a child process may take before it is killed (default {DEFAULT_TIMEOUT:g})")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE",

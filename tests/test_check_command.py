@@ -18,12 +18,13 @@ import ctypes
 import math
 import os
 import random
+import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
 
 class Faulty(Fmi2Slave):
-    """y integrates u; PIPECOSIM_TEST_FAULT=segfault|nan|random breaks it from the third step of an instance."""
+    """y integrates u; PIPECOSIM_TEST_FAULT=segfault|nan|random|hang breaks it from the third step of an instance."""
     author = "pipe-cosim tests"
     description = "A deliberately broken FMU for the pipe-cosim check tests"
 
@@ -40,6 +41,8 @@ class Faulty(Fmi2Slave):
         self.count += 1
         if fault == "segfault" and self.count >= 3:
             ctypes.string_at(0)  # reads address 0: SIGSEGV
+        if fault == "hang" and self.count >= 3:
+            time.sleep(3600)
         if fault == "nan" and self.count >= 3:
             self.y = math.nan
         elif fault == "random":
@@ -119,7 +122,8 @@ def test_nan_and_nondeterminism_are_reported(faulty_fmu, capsys, monkeypatch):
     assert lines["FMI 2.0 call sequence"][0] == "PASS", out
     assert lines["finite outputs"] == ("FAIL", ": y = nan at t = 1.5 s"), out  # 3rd step of 0.5 s from 0
     monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "random")
-    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--step", "0.5", "--only", "sequence", "--only", "reset",
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--step", "0.5", "--only", "sequence",
+                               "--only", "reset",
                                "--only", "determinism")
     assert status == 1
     assert lines["fmi2Reset restarts the FMU"][0] == "FAIL" and "not the first run again" in out, out
@@ -140,6 +144,16 @@ def test_a_segfault_fails_the_check_and_the_checker_carries_on(faulty_fmu, capsy
     assert "returned fmi2OK" in lines["wrong state: fmi2DoStep before initialization"][1]
     assert lines["finite outputs"][0] == "FAIL" and "SIGSEGV" in lines["finite outputs"][1]
     assert "Faulty.fmu: 0 passed, 3 failed" in out or "Faulty.fmu: 1 passed, 3 failed" in out, out  # exit line
+
+
+def test_a_hanging_fmu_is_killed_after_the_timeout(faulty_fmu, capsys, monkeypatch):
+    monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "hang")
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--timeout", "3", "--only", "sequence",
+                               "--only", "wrong-dostep-instantiated")
+    assert status == 1
+    assert lines["FMI 2.0 call sequence"] == ("FAIL", ": no answer within 3 s (--timeout); the FMU process was killed "
+                                                      "during this check"), out
+    assert "returned fmi2OK" in lines["wrong state: fmi2DoStep before initialization"][1]  # the next child ran
 
 
 def test_bad_arguments_exit_with_status_2(fmus, tmp_path, capsys):

@@ -171,7 +171,8 @@ class _Tables(HTMLParser):
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED_CITATION = ('S. Khajehpour and V. Azadi, "Vibration suppression of a rotating flexible cantilever pipe conveying '
-                 'fluid using piezoelectric layers", Latin American Journal of Solids and Structures 12 (2015) 1042-1060')
+                 'fluid using piezoelectric layers", Latin American Journal of Solids and Structures 12 (2015) '
+                 '1042-1060')
 
 
 @pytest.mark.parametrize("model", MODELS)
