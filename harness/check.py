@@ -16,9 +16,9 @@ Checks (the ids are the ``--only`` names):
 ``reset``      the runs after fmi2Reset (from Step Complete and from Terminated) repeat the first run
                bit for bit.
 ``determinism`` a second fresh instance, same inputs: outputs bit-identical at every communication point.
-``wrong-*``    calls the FMI 2.0 co-simulation state machine (FMI 2.0.x section 4.2.4) forbids, each in a
-               fresh instance: it must return fmi2Error (not fmi2OK, not fmi2Fatal, no crash), and fmi2Reset
-               plus a normal start must work afterwards.
+``wrong-*``    calls that the FMI 2.0 co-simulation state machine (FMI 2.0.x section 4.2.4) or a variable's
+               causality forbids (fmi2Set* of an output), each in a fresh instance: it must return fmi2Error
+               (not fmi2OK, not fmi2Fatal, no crash), and fmi2Reset plus a normal start must work afterwards.
 ``state``      fmi2GetFMUstate at t1, steps to t2, fmi2SetFMUstate, the same steps again: bit-identical.
 ``serialize``  the state at t1 serialized, deserialized into a fresh instance, stepped to t2: bit-identical
                to the original instance's continuation.
@@ -59,6 +59,7 @@ CHECKS = (
     ("wrong-exit-without-enter", "wrong state: fmi2ExitInitializationMode without fmi2EnterInitializationMode"),
     ("wrong-setup-after-init", "wrong state: fmi2SetupExperiment after initialization"),
     ("wrong-fixed-parameter", "wrong state: fmi2Set* of a fixed parameter after initialization"),
+    ("wrong-set-output", "wrong call: fmi2Set* of an output"),
     ("wrong-dostep-terminated", "wrong state: fmi2DoStep after fmi2Terminate"),
     ("wrong-negative-step", "wrong call: fmi2DoStep with a negative step size"),
     ("state", "fmi2GetFMUstate/fmi2SetFMUstate round trip"),
@@ -339,12 +340,8 @@ class Exerciser:
     def check_wrong_setup_after_init(self):
         return self._wrong(self.start, "fmi2SetupExperiment", 0, 0.0, self.t0, 0, 0.0)
 
-    def check_wrong_fixed_parameter(self):
-        fixed = [n for n in self.parameters if self.variables[n].variability == "fixed"
-                 and self.variables[n].type != "String"]
-        if not fixed:
-            raise NotApplicable("no fixed parameter with a start value")
-        name = fixed[0]
+    def _wrong_set(self, name: str, value_of):
+        """fmi2Set* of ``name`` while stepping, to ``value_of(inst)``: must be refused."""
         v = self.variables[name]
         from .fmi import _RAW, fmi2ValueReference
 
@@ -355,8 +352,25 @@ class Exerciser:
             self.steps(inst, [0, 1])
 
         def arguments(inst):
-            return (fmi2ValueReference * 1)(v.value_reference), 1, (ctype * 1)(inst.convert(name, v.start))
-        return f"{name} set to its start value: " + self._wrong(stepping, setter, arguments)
+            return (fmi2ValueReference * 1)(v.value_reference), 1, (ctype * 1)(value_of(inst))
+        return self._wrong(stepping, setter, arguments)
+
+    def check_wrong_fixed_parameter(self):
+        fixed = [n for n in self.parameters if self.variables[n].variability == "fixed"
+                 and self.variables[n].type != "String"]
+        if not fixed:
+            raise NotApplicable("no fixed parameter with a start value")
+        name = fixed[0]
+        return f"{name} set to its start value: " + self._wrong_set(
+            name, lambda inst: inst.convert(name, self.variables[name].start))
+
+    def check_wrong_set_output(self):
+        outputs = self.real_outputs + self.other_outputs
+        if not outputs:
+            raise NotApplicable("no Real, Integer, Enumeration or Boolean output")
+        name = outputs[0]
+        return f"{name} set to its current value while stepping: " + self._wrong_set(
+            name, lambda inst: inst.get_value(name))
 
     def check_wrong_dostep_terminated(self):
         def terminated(inst):

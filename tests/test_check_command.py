@@ -111,6 +111,8 @@ def test_a_sound_foreign_fmu_without_state_functions(faulty_fmu, capsys, monkeyp
     # a plain pythonfmu slave steps before initialization: the checker says so
     assert lines["wrong state: fmi2DoStep before initialization"] == (
         "FAIL", ": fmi2DoStep returned fmi2OK; expected fmi2Error"), out
+    assert lines["wrong call: fmi2Set* of an output"] == (
+        "FAIL", ": y set to its current value while stepping: fmi2SetReal returned fmi2OK; expected fmi2Error"), out
     assert status == 1
 
 
