@@ -291,7 +291,15 @@ class Exerciser:
             raise CheckFailed(f"a second fresh instance with the same inputs gives other outputs: {why}")
         return f"two fresh instances: {len(ref.times)} communication points bit-identical"
 
-    def _wrong(self, prepare, call: str, *args) -> str:
+    def _wrong(self, prepare, call: str, *args, what: str = "") -> str:
+        """``prepare(inst)`` on a fresh instance, then ``call(*args)`` (or ``call(*args[0](inst))``), which must
+        return fmi2Error; ``what`` prefixes the message (the variable concerned)."""
+        try:
+            return what + self._rejected(prepare, call, *args)
+        except CheckFailed as exc:
+            raise CheckFailed(what + str(exc)) from None
+
+    def _rejected(self, prepare, call: str, *args) -> str:
         inst = self.new()
         prepare(inst)
         if len(args) == 1 and callable(args[0]):
@@ -340,7 +348,7 @@ class Exerciser:
     def check_wrong_setup_after_init(self):
         return self._wrong(self.start, "fmi2SetupExperiment", 0, 0.0, self.t0, 0, 0.0)
 
-    def _wrong_set(self, name: str, value_of):
+    def _wrong_set(self, name: str, value_of, what: str):
         """fmi2Set* of ``name`` while stepping, to ``value_of(inst)``: must be refused."""
         v = self.variables[name]
         from .fmi import _RAW, fmi2ValueReference
@@ -353,7 +361,7 @@ class Exerciser:
 
         def arguments(inst):
             return (fmi2ValueReference * 1)(v.value_reference), 1, (ctype * 1)(value_of(inst))
-        return self._wrong(stepping, setter, arguments)
+        return self._wrong(stepping, setter, arguments, what=what)
 
     def check_wrong_fixed_parameter(self):
         fixed = [n for n in self.parameters if self.variables[n].variability == "fixed"
@@ -361,16 +369,16 @@ class Exerciser:
         if not fixed:
             raise NotApplicable("no fixed parameter with a start value")
         name = fixed[0]
-        return f"{name} set to its start value: " + self._wrong_set(
-            name, lambda inst: inst.convert(name, self.variables[name].start))
+        return self._wrong_set(name, lambda inst: inst.convert(name, self.variables[name].start),
+                               f"{name} set to its start value: ")
 
     def check_wrong_set_output(self):
         outputs = self.real_outputs + self.other_outputs
         if not outputs:
             raise NotApplicable("no Real, Integer, Enumeration or Boolean output")
         name = outputs[0]
-        return f"{name} set to its current value while stepping: " + self._wrong_set(
-            name, lambda inst: inst.get_value(name))
+        return self._wrong_set(name, lambda inst: inst.get_value(name),
+                               f"{name} set to its current value while stepping: ")
 
     def check_wrong_dostep_terminated(self):
         def terminated(inst):
