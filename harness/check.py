@@ -613,7 +613,7 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     done: dict[str, Result] = {}
     todo = list(only)
-    exit_result = Result("exit", "pass", "every child process ended normally")
+    exit_result = Result("exit", "pass", "the child process ended normally after its checks")
     with tempfile.TemporaryDirectory(prefix="pipe-cosim-check-") as tmp:
         attempt = 0
         while todo:
@@ -640,7 +640,10 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
             running = None
             if results.is_file():
                 for line in results.read_text(encoding="utf-8").splitlines():
-                    event = json.loads(line)
+                    try:
+                        event = json.loads(line)
+                    except ValueError:  # the child died while writing this line
+                        continue
                     if event["event"] == "start":
                         running = event["id"]
                     else:
