@@ -114,6 +114,10 @@ def _maxdiff(x, y) -> float:
     return float(np.nanmax(d)) if d.size and not np.all(np.isnan(d)) else 0.0
 
 
+def _count(items, noun: str) -> str:
+    return f"{len(items)} {noun}" + ("" if len(items) == 1 else "s")
+
+
 def _status_name(status) -> str:
     return f"fmi2{STATUS_NAMES[status]}" if isinstance(status, int) and 0 <= status < len(STATUS_NAMES) else \
         f"status {status}"
@@ -266,8 +270,8 @@ class Exerciser:
         self.terminate(inst)
         self.free(inst)
         return (f"instantiate, setup, initialization, {self.n} steps of {self.h!r} s, reset, again, terminate, "
-                f"reset, again, terminate, free: every call fmi2OK ({len(self.parameters)} parameters and "
-                f"{len(self.inputs)} inputs set to their start values"
+                f"reset, again, terminate, free: every call fmi2OK ({_count(self.parameters, 'parameter')} and "
+                f"{_count(self.inputs, 'input')} set to their start values"
                 + (f" or, {len(self.settings)} of them, to the --set values" if self.settings else "")
                 + f", {len(run1.reals[0]) + len(run1.others[0])} outputs read at every point)")
 

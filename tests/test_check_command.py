@@ -70,6 +70,29 @@ def faulty_fmu(tmp_path_factory) -> Path:
     return FmuBuilder.build_FMU(script, dest=tmp / "out")
 
 
+@pytest.fixture(scope="module")
+def c_fmu(tmp_path_factory) -> Path:
+    """tests/data/dahlquist: a hand-written C FMU (no Python in it), compiled with the system C compiler."""
+    import shutil
+    import subprocess
+
+    import fmpy
+
+    src = Path(__file__).parent / "data" / "dahlquist"
+    tmp = tmp_path_factory.mktemp("c_fmu")
+    (tmp / "binaries" / "linux64").mkdir(parents=True)
+    cc = shutil.which("cc") or shutil.which("gcc")
+    assert cc, "a C compiler is needed (pipe-cosim build needs one for the status shim too)"
+    subprocess.run([cc, "-O1", "-shared", "-fPIC", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    str(src / "dahlquist.c"), "-o", str(tmp / "binaries" / "linux64" / "Dahlquist.so"), "-lm"],
+                   check=True)
+    fmu = tmp / "Dahlquist.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.write(src / "modelDescription.xml", "modelDescription.xml")
+        z.write(tmp / "binaries" / "linux64" / "Dahlquist.so", "binaries/linux64/Dahlquist.so")
+    return fmu
+
+
 def check(capsys, *argv) -> tuple[int, dict[str, tuple[str, str]], str]:
     """Run `pipe-cosim check`; (exit status, {label: (mark, text)} of the last FMU, whole output)."""
     status = cli_main(["check", *argv])
@@ -114,6 +137,16 @@ def test_a_sound_foreign_fmu_without_state_functions(faulty_fmu, capsys, monkeyp
     assert lines["wrong call: fmi2Set* of an output"] == (
         "FAIL", ": y set to its current value while stepping: fmi2SetReal returned fmi2OK; expected fmi2Error"), out
     assert status == 1
+
+
+def test_a_foreign_c_fmu_passes_every_check(c_fmu, capsys):
+    status, lines, out = check(capsys, str(c_fmu), "--set", "u=0.5")
+    assert status == 0, out
+    assert all(mark == "PASS" for mark, _ in lines.values()) and len(lines) == len(CHECK_IDS) + 1, out
+    assert "k set to its start value" in lines["wrong state: fmi2Set* of a fixed parameter after initialization"][1]
+    assert "20 steps of 0.05 s" in lines["FMI 2.0 call sequence"][1]  # the DefaultExperiment's stepSize
+    # explicit Euler in sub-steps <= 0.01 s: the variable steps change the result, within the step-size yardstick
+    assert "deviation from the uniform run 0 " not in lines["variable communication steps"][1]
 
 
 def test_nan_and_nondeterminism_are_reported(faulty_fmu, capsys, monkeypatch):
