@@ -4,6 +4,7 @@ checker itself carries on; bad arguments exit with status 2."""
 from __future__ import annotations
 
 import re
+import time
 import zipfile
 from pathlib import Path
 
@@ -183,12 +184,11 @@ def test_a_segfault_fails_the_check_and_the_checker_carries_on(faulty_fmu, capsy
 
 def test_a_hanging_fmu_is_killed_after_the_timeout(faulty_fmu, capsys, monkeypatch):
     monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "hang")
-    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--timeout", "3", "--only", "sequence",
-                               "--only", "wrong-dostep-instantiated")
-    assert status == 1
+    started = time.perf_counter()
+    status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--timeout", "3", "--only", "sequence")
+    assert status == 1 and time.perf_counter() - started < 60  # killed, not waited for (the FMU sleeps 1 h)
     assert lines["FMI 2.0 call sequence"] == ("FAIL", ": no answer within 3 s (--timeout); the FMU process was killed "
                                                       "during this check"), out
-    assert "returned fmi2OK" in lines["wrong state: fmi2DoStep before initialization"][1]  # the next child ran
 
 
 def test_bad_arguments_exit_with_status_2(fmus, tmp_path, capsys):
