@@ -10,7 +10,8 @@ capability the FMU does not declare is reported as ``n/a (not declared: <flag>)`
 
 Checks (the ids are the ``--only`` names):
 
-``sequence``   instantiate, setup, initialization (every parameter and input set to its start value),
+``sequence``   instantiate, setup, initialization (every parameter and input set to its start value or
+               its ``--set`` value; inputs held),
                N steps, fmi2Reset, the same again, fmi2Terminate, fmi2Reset, the same again, fmi2Terminate,
                fmi2FreeInstance: every call returns fmi2OK.
 ``reset``      the runs after fmi2Reset (from Step Complete and from Terminated) repeat the first run
@@ -29,7 +30,7 @@ Checks (the ids are the ``--only`` names):
 ``exit``       the child process ended normally after the checks (no crash at unload or at exit).
 
 Exit status: 0 every check passed (or n/a), 1 a check failed, 2 bad arguments (a missing file, not an
-FMU, not FMI 2.0 co-simulation, a bad option value).
+FMU, not FMI 2.0 co-simulation, a bad option value, a ``--set`` name no FMU can take).
 """
 from __future__ import annotations
 
