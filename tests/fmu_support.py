@@ -172,7 +172,8 @@ SEED_CASES = [(1.0, 0.5), (1.0, 1.0), (2.0, 0.5), (2.0, 1.0)]  # (omega rad/s, U
 
 
 def closed_loop(plant_fmu: str, controller_fmu: str, omega: float, U: float, stop_time: float = 20.0,
-                step: float = 1e-3, record_every: int = 10, plant_parameters: dict | None = None) -> dict:
+                step: float = 1e-3, record_every: int = 10, plant_parameters: dict | None = None,
+                controller_parameters: dict | None = None) -> dict:
     """Plant + controller FMUs stepped by hand with FMU2Slave (Gauss-Seidel: plant outputs -> controller
     inputs -> controller v_a -> plant inputs, then both step). Returns the recorded time series."""
     import tempfile
@@ -181,7 +182,7 @@ def closed_loop(plant_fmu: str, controller_fmu: str, omega: float, U: float, sto
         plant = Instance(Path(plant_fmu), "plant", unzip_dir=extract(plant_fmu, unzipdir=f"{tmp}/p"))
         ctrl = Instance(Path(controller_fmu), "controller", unzip_dir=extract(controller_fmu, unzipdir=f"{tmp}/c"))
         plant.initialize(omega=omega, U=U, **(plant_parameters or {}))
-        ctrl.initialize()
+        ctrl.initialize(**(controller_parameters or {}))
         names = PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD
         pvr = [plant.vr(n) for n in names]
         cvr = [ctrl.vr(n) for n in names]

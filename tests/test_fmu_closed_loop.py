@@ -4,6 +4,8 @@ all four seed cases (omega 1 or 2 rad/s, U 0.5 or 1 m/s, spin-up in 8 s, 20 s), 
 and within v_max.
 
 Eight 20 s runs of 20 000 steps each (about 5 s apiece); they run in two worker processes, about 25 s in all.
+The same evidence with the layers along the whole pipe and their stiffness modelled (`layers-1m`, the layout
+docs/control.md finds for stiff layers) takes another eight runs.
 """
 from __future__ import annotations
 
@@ -54,3 +56,44 @@ def test_adaptive_robust_control_reduces_the_tip_deflection(runs, omega, U):
     assert np.abs(controlled["v_a"]).max() <= PlantParameters().v_max
     assert peak_c <= PEAK_RATIO * peak_p, (
         f"omega = {omega} rad/s, U = {U} m/s: peak |tip_lateral| {peak_c:.3e} m controlled vs {peak_p:.3e} m passive")
+
+
+# -- stiff layers along the whole pipe: the layout of docs/control.md, gains from the scenarios file ----------
+def _layers_1m() -> tuple[dict, dict]:
+    """Plant/common parameters (without omega and U) and controller gains of the `layers-1m` scenarios."""
+    from harness.scenarios import load
+
+    scenario = load()["layers-1m-w1-u0.5-ar"]
+    common = {k: v for k, v in scenario.parameters.items() if k not in ("omega", "U")}
+    return common, dict(scenario.controller_parameters)
+
+
+@pytest.fixture(scope="module")
+def runs_layers_1m(tmp_path_factory):
+    fmus = built_fmus(tmp_path_factory)
+    common, gains = _layers_1m()
+    jobs = {}
+    for omega, U in SEED_CASES:
+        for name in ("AdaptiveRobustController", "PassiveController"):
+            ctrl = {**common, **gains} if name == "AdaptiveRobustController" else {}
+            jobs[(omega, U, name)] = (str(fmus["RotatingPipe"]), str(fmus[name]), omega, U, 20.0, 1e-3, 10,
+                                      common, ctrl)
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {key: pool.submit(closed_loop, *args) for key, args in jobs.items()}
+        return {key: f.result() for key, f in futures.items()}
+
+
+@pytest.mark.parametrize("omega, U", SEED_CASES)
+def test_stiff_full_length_layers_reduce_the_tip_deflection_in_all_four_cases(runs_layers_1m, omega, U):
+    """One gain set, all four seed cases, with the layers' own stiffness: peak and RMS after the spin-up at most
+    half the passive ones, within v_max (measured: 0.27 of the passive, 11 dB, at most 94 V)."""
+    common, _ = _layers_1m()
+    assert common["piezo_x0"] == 0.0 and common["piezo_length"] == 1.0 and "piezo_stiffness" not in common
+    controlled = runs_layers_1m[(omega, U, "AdaptiveRobustController")]
+    passive = runs_layers_1m[(omega, U, "PassiveController")]
+    after = controlled["time"] >= 8.0
+    assert np.abs(passive["v_a"]).max() == 0.0
+    assert 0.0 < np.abs(controlled["v_a"]).max() <= PlantParameters().v_max
+    for stat in (lambda y: np.abs(y).max(), lambda y: np.sqrt(np.mean(y[after] ** 2))):
+        c, p = stat(controlled["tip_lateral"]), stat(passive["tip_lateral"])
+        assert c <= PEAK_RATIO * p, (omega, U, c, p)
