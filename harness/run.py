@@ -26,7 +26,7 @@ PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "Pas
 @dataclass
 class RunResult:
     scenario: Scenario
-    out_dir: Path
+    out_dir: Path | None  # None: nothing written (pipe-cosim sweep keeps only the metrics)
     series: dict | None = None
     v_max: float = math.nan
     spinup_end: float = 0.0
@@ -90,12 +90,13 @@ def _rebuild_if_stale(model: str, path: Path) -> None:
         raise ScenarioError(f"rebuilding {model} failed: {exc}") from None
 
 
-def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_dir: Path,
+def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_dir: Path | None,
                  settings=(), progress: bool = True, strict: bool = True) -> RunResult:
-    """One co-simulation; the time series so far is written to out_dir/timeseries.csv whatever happens."""
+    """One co-simulation; the time series so far is written to out_dir/timeseries.csv whatever happens
+    (out_dir None: kept in memory only)."""
     from tqdm import tqdm
 
-    result = RunResult(scenario, Path(out_dir))
+    result = RunResult(scenario, None if out_dir is None else Path(out_dir))
     wall0 = time.perf_counter()
     instances = []
     recorder = None
@@ -124,7 +125,8 @@ def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_
         for inst in instances:
             inst.close()
         if recorder is not None:
-            recorder.write_csv(result.out_dir / "timeseries.csv")
+            if result.out_dir is not None:
+                recorder.write_csv(result.out_dir / "timeseries.csv")
             result.series = recorder.series()
         result.wall_time = time.perf_counter() - wall0
     return result
@@ -134,17 +136,27 @@ def _json_value(x):
     return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
+def scenario_metrics(result: RunResult, twin: RunResult | None) -> dict | None:
+    """The metrics.json dict of a run (reductions against the twin, if both ran cleanly); None if too short."""
+    s = result.scenario
+    if result.series is None or len(result.series["time"]) < 2:
+        return None
+    # a run stopped by an error has a shorter record: no reductions against the full-length twin
+    twin_series = twin.series if twin is not None and twin.error is None and result.error is None else None
+    return metrics_mod.compute(result.series, result.v_max, result.spinup_end, s.quasi_static_cutoff_hz,
+                               s.settling_band, twin_series)
+
+
 def finish(result: RunResult, twin: RunResult | None, figures: bool = True) -> None:
     """metrics.json and the figures of a finished run (reductions against the twin, if it ran cleanly)."""
     from .plots import write_figures
 
     s = result.scenario
-    if result.series is None or len(result.series["time"]) < 2:
+    metrics = scenario_metrics(result, twin)
+    if metrics is None:
         return
-    # a run stopped by an error has a shorter record: no reductions against the full-length twin
     twin_series = twin.series if twin is not None and twin.error is None and result.error is None else None
-    result.metrics = metrics_mod.compute(result.series, result.v_max, result.spinup_end, s.quasi_static_cutoff_hz,
-                                         s.settling_band, twin_series)
+    result.metrics = metrics
     (result.out_dir / "metrics.json").write_text(
         json.dumps({k: _json_value(v) for k, v in result.metrics.items()}, indent=2) + "\n")
     if figures:
@@ -186,31 +198,13 @@ def run_command(args) -> int:
             print(name)
         return 0
     try:
-        settings = [_parse_setting(s) for s in args.set or []]
-        if args.master is not None and args.master not in ALGORITHMS:
-            raise ScenarioError(f"--master {args.master!r}; accepted: {', '.join(ALGORITHMS)}")
+        settings = check_run_options(args)
         if args.jobs < 1:
             raise ScenarioError(f"--jobs {args.jobs} is not accepted; accepted: an integer >= 1")
-        for flag, value in (("--step", args.step), ("--stop", args.stop)):
-            if value is not None and not (math.isfinite(value) and value > 0):
-                raise ScenarioError(f"{flag} {value!r} is not accepted; accepted: a finite number > 0 s")
         order = plan_runs(scenarios, args.names)
         requested = set(args.names or scenarios)
         fmu_dir = Path(args.fmu_dir)
-        runs = []
-        for name in order:
-            s = scenarios[name]
-            changes = {}
-            if args.controller and name in requested:
-                changes["controller"] = args.controller
-            if args.master:
-                changes["master"] = args.master
-            if args.step:
-                changes["step"] = args.step
-                changes["output_interval"] = max(args.step, round(s.output_interval / args.step) * args.step)
-            if args.stop:
-                changes["stop_time"] = args.stop
-            runs.append(s.with_(**changes) if changes else s)
+        runs = [with_run_options(scenarios[name], args, controller=name in requested) for name in order]
         paths = {}
         for s in runs:  # resolve (and build) every FMU before time zero of the first run
             for ref in (s.plant, s.controller):
@@ -253,6 +247,32 @@ def run_command(args) -> int:
     print(text_table(rows))
     print(f"\nreport: {report}  ({len(done)} run(s), {time.perf_counter() - wall0:.1f} s wall)")
     return status
+
+
+def check_run_options(args) -> list[tuple[str, str]]:
+    """The --set pairs, after checking --master, --step and --stop (ScenarioError naming the flag)."""
+    settings = [_parse_setting(s) for s in args.set or []]
+    if args.master is not None and args.master not in ALGORITHMS:
+        raise ScenarioError(f"--master {args.master!r}; accepted: {', '.join(ALGORITHMS)}")
+    for flag, value in (("--step", args.step), ("--stop", args.stop)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ScenarioError(f"{flag} {value!r} is not accepted; accepted: a finite number > 0 s")
+    return settings
+
+
+def with_run_options(s: Scenario, args, controller: bool = True) -> Scenario:
+    """The scenario with --controller (if ``controller``), --master, --step and --stop applied."""
+    changes = {}
+    if args.controller and controller:
+        changes["controller"] = args.controller
+    if args.master:
+        changes["master"] = args.master
+    if args.step:
+        changes["step"] = args.step
+        changes["output_interval"] = max(args.step, round(s.output_interval / args.step) * args.step)
+    if args.stop:
+        changes["stop_time"] = args.stop
+    return s.with_(**changes) if changes else s
 
 
 def _run_one(job, progress=False) -> RunResult:
