@@ -22,6 +22,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run the seed's scenarios (plant + controller FMUs): CSV, metrics, figures, report")
     add_run_arguments(run)
+    from .sweep import add_sweep_arguments
+
+    sweep = sub.add_parser("sweep", help="parameter study on Dask: grid or Monte Carlo over full co-simulations, "
+                                         "or --stability-map from the linearisation")
+    add_sweep_arguments(sweep)
     return parser
 
 
@@ -41,5 +46,10 @@ def main(argv=None) -> int:
 
         args.argv = list(sys.argv[1:] if argv is None else argv)
         return run_command(args)
+    if args.command == "sweep":
+        from .sweep import run_sweep_command
+
+        args.argv = list(sys.argv[1:] if argv is None else argv)
+        return run_sweep_command(args)
     parser.print_help(sys.stderr)
     return 2
