@@ -1,0 +1,89 @@
+"""Scaling of ``pipe-cosim sweep`` with the number of Dask workers: the same 8-point grid (U = 0.2 .. 0.9 m/s of
+the first seed case, each point the case and its uncontrolled twin) on an embedded LocalCluster with 1 and with
+2 single-threaded worker processes, measured in one run; prints points per second and their ratio (target:
+2 workers / 1 worker >= 1.7 on a 2-core machine).
+
+    python benchmarks/bench_sweep_scaling.py [--stop 3] [--rounds 1] [--fmu-dir DIR]
+
+The clock runs from the first submission to the last row written (harness.sweep.execute); starting the cluster
+is timed separately and not counted. "a point takes" is the wall time of run_point inside the worker: if it
+grows from 1 to 2 workers, the workers are sharing cores with other processes; "busy share" is the fraction
+of the wall time the workers spent running points (1 = no overhead of the engine). Each worker runs one point before the clock starts (imports, first FMU
+load). With --rounds > 1 the two configurations alternate and the medians are compared. The machine's load
+average is printed before and after: other processes on the machine take cores from the 2-worker run.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from harness.build import build_fmus
+from harness.cli import build_parser
+from harness.sweep import execute, open_client, plan_sweep, run_point
+
+TARGET = 1.7
+POINTS = 8
+
+
+def plan(fmu_dir: str, out: str, stop: float, grid: str = f"U=0.2:0.9:{POINTS}"):
+    args = build_parser().parse_args(["sweep", "--grid", grid, "--stop", f"{stop:g}", "--fmu-dir", fmu_dir,
+                                      "--out", out])
+    return plan_sweep(args)
+
+
+def measure(workers: int, fmu_dir: str, stop: float) -> tuple[float, float, float]:
+    """(points/s, cluster start-up s, mean wall time of a point inside its worker) of the 8-point sweep on
+    ``workers`` worker processes."""
+    t0 = time.perf_counter()
+    client, cluster = open_client(workers)
+    startup = time.perf_counter() - t0
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            warm = plan(fmu_dir, out, stop, grid=f"U=0.05:{0.05 * workers:g}:{workers}")
+            client.gather([client.submit(run_point, warm.task(p), pure=False, workers=[w])
+                           for p, w in zip(warm.points, client.scheduler_info()["workers"])])
+            p = plan(fmu_dir, out, stop)
+            point_times = []
+            summary = execute(p, client, Path(out) / "run", progress=False,
+                              on_result=lambda row, result: point_times.append(result["wall_time"]))
+            assert summary.ok == POINTS, f"{summary.failed} point(s) failed"
+            return POINTS / summary.wall_time, startup, statistics.mean(point_times)
+    finally:
+        client.close()
+        cluster.close()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--stop", type=float, default=3.0, help="simulated time per run in s (default 3)")
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--fmu-dir", default=None, help="folder with the project's FMUs (default: build them)")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu_dir = a.fmu_dir or tmp
+        if a.fmu_dir is None:
+            build_fmus(Path(fmu_dir), 3)
+        print(f"cores: {os.cpu_count()}, load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        rates: dict[int, list[float]] = {1: [], 2: []}
+        for r in range(a.rounds):
+            for workers in (1, 2):
+                rate, startup, per_point = measure(workers, fmu_dir, a.stop)
+                rates[workers].append(rate)
+                print(f"round {r + 1}, {workers} worker(s): {rate:.3f} points/s, a point takes {per_point:.2f} s "
+                      f"in its worker, busy share {rate * per_point / workers:.2f} "
+                      f"({POINTS} points of {a.stop:g} s + twin; cluster start-up {startup:.1f} s, not counted)",
+                      flush=True)
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    one, two = statistics.median(rates[1]), statistics.median(rates[2])
+    ratio = two / one
+    print(f"points/s: 1 worker {one:.3f}, 2 workers {two:.3f}; ratio {ratio:.2f} (target >= {TARGET})")
+    return 0 if ratio >= TARGET else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
