@@ -310,13 +310,13 @@ def plan_sweep(args) -> SweepPlan:
     if not axes and not samples:
         raise SweepError("nothing to sweep: give --grid NAME=START:STOP:COUNT and/or --samples N with "
                          "--uncertain NAME=P%")
+    if args.seed < 0:
+        raise SweepError(f"--seed {args.seed} is not accepted; accepted: an integer >= 0")
     columns = [a.name for a in axes] + [u.name for u in uncertain]
-    bare = [c.partition(".")[2] if c.startswith(("plant.", "controller.")) else c for c in columns]
-    for c in set(bare):
-        if bare.count(c) > 1:
-            raise SweepError(f"parameter {c!r} is given more than once in --grid/--uncertain")
-    if "sample" in columns:
-        raise SweepError("a parameter named 'sample' cannot be swept (the column holds the sample index)")
+    if len(set(columns)) < len(columns) or "sample" in columns:
+        c = "sample" if "sample" in columns else next(c for c in columns if columns.count(c) > 1)
+        raise SweepError(f"parameter {c!r} is given more than once in --grid/--uncertain" if c != "sample" else
+                         "a parameter named 'sample' cannot be swept (the column holds the sample index)")
 
     paths = {}
     for ref in (base.plant, base.controller) + ((twin.plant, twin.controller) if twin else ()):
@@ -328,13 +328,22 @@ def plan_sweep(args) -> SweepPlan:
     base_settings = base.settings() + list(settings)
     for key, _ in settings:
         targets.hits(key, "--set")
+    owner: dict[tuple[str, str], str] = {}  # (instance, variable) -> the option that sets it
+
+    def claim(hits, var, flag):
+        for t in hits:
+            if (t, var) in owner:
+                raise SweepError(f"{flag} and {owner[t, var]} both set {t}.{var}; accepted: one of them")
+            owner[t, var] = flag
+
     for a in axes:
         hits, var = targets.hits(a.name, "--grid")
+        claim(hits, var, f"--grid {a.name}")
         for t in hits:
             for x in a.values:
                 targets.check_value(t, var, x, f"--grid {a.name}")
     for k, u in enumerate(uncertain):
-        targets.hits(f"plant.{u.name}", "--uncertain")
+        claim(*targets.hits(f"plant.{u.name}", "--uncertain"), f"--uncertain {u.name}")
         if targets.vars["plant"][u.name].type != "Real":
             raise SweepError(f"--uncertain {u.name}: plant.{u.name} is not a Real parameter")
         x0 = float(targets.plant_value(base_settings, u.name))

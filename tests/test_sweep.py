@@ -139,6 +139,14 @@ def test_failing_point_is_recorded_and_the_sweep_goes_on(capsys, fmu_dir, tmp_pa
     assert "fmi2DoStep returned fmi2Error" in failed["error"] and "deflection larger than the pipe" in failed["error"]
     assert failed["lateral_peak"] != failed["lateral_peak"]  # no metrics for a failed point (NaN)
     assert "2 point(s): 1 ok, 1 failed" in stdout
+    # a rerun keeps both; --retry-failed runs the failed point again (and records it once, failed again)
+    args = ["--scenario", "full-w2-u1-passive", "--grid", "U=0.5:40:2", "--set", "t_spinup=1", "--step", "0.01",
+            "--stop", "3", "--scheduler", cluster.scheduler_address, "--out", str(out), "--fmu-dir", fmu_dir]
+    code, stdout, err = sweep(capsys, *args)
+    assert code == 0 and "0 point(s) run (2 already in the table)" in stdout
+    code, stdout, err = sweep(capsys, *args, "--retry-failed")
+    assert code == 0 and "1 point(s) run (1 already in the table)" in stdout
+    assert [r["status"] for r in read_table(out / TABLE)] == ["ok", "failed"]
 
 
 def test_a_worker_killed_mid_sweep_costs_only_time(fmu_dir, tmp_path):
@@ -185,7 +193,12 @@ def test_a_worker_killed_mid_sweep_costs_only_time(fmu_dir, tmp_path):
     (["--grid", "U=-1:1:3"], ("parameter 'U' = -1.0", "[0, inf) m/s")),
     (["--grid", "r_in=0.01:0.03:3"], ("parameter 'r_in' = 0.03", "r_out")),
     (["--grid", "controller.gamma[1]=-1:1:2"], ("controller.gamma[1] = -1.0 is not accepted; accepted: [0, inf]",)),
-    (["--grid", "omega=1:2:2", "--grid", "plant.omega=1:3:2"], ("'omega' is given more than once",)),
+    (["--grid", "omega=1:2:2", "--grid", "plant.omega=1:3:2"],
+     ("--grid plant.omega and --grid omega both set plant.omega",)),
+    (["--grid", "plant.EI=8:9:2", "--samples", "2", "--uncertain", "EI=5%"],
+     ("--uncertain EI and --grid plant.EI both set plant.EI",)),
+    (["--grid", "U=0:1:2", "--grid", "U=0:2:2"], ("'U' is given more than once",)),
+    (["--samples", "2", "--uncertain", "EI=5%", "--seed", "-1"], ("--seed -1",)),
     (["--samples", "3", "--uncertain", "EI=5"], ("NAME=P%",)),
     (["--samples", "3", "--uncertain", "EI=150%"], ("0 < P < 100",)),
     (["--samples", "3", "--uncertain", "controller.v_max=5%"], ("only the plant's parameters",)),
