@@ -8,7 +8,8 @@ the first seed case, each point the case and its uncontrolled twin) on an embedd
 The clock runs from the first submission to the last row written (harness.sweep.execute); starting the cluster
 is timed separately and not counted. "a point takes" is the wall time of run_point inside the worker: if it
 grows from 1 to 2 workers, the workers are sharing cores with other processes; "busy share" is the fraction
-of the wall time the workers spent running points (1 = no overhead of the engine). Each worker runs one point before the clock starts (imports, first FMU
+of the wall time the workers spent running points (1 = no overhead of the engine); "CPU" is the share of a
+point's wall time its worker process was on a core (below 1: it waited for one). Each worker runs one point before the clock starts (imports, first FMU
 load). With --rounds > 1 the two configurations alternate and the medians are compared. The machine's load
 average is printed before and after: other processes on the machine take cores from the 2-worker run.
 """
@@ -36,9 +37,9 @@ def plan(fmu_dir: str, out: str, stop: float, grid: str = f"U=0.2:0.9:{POINTS}")
     return plan_sweep(args)
 
 
-def measure(workers: int, fmu_dir: str, stop: float) -> tuple[float, float, float]:
-    """(points/s, cluster start-up s, mean wall time of a point inside its worker) of the 8-point sweep on
-    ``workers`` worker processes."""
+def measure(workers: int, fmu_dir: str, stop: float) -> tuple[float, float, float, float]:
+    """(points/s, cluster start-up s, mean wall time of a point inside its worker, CPU time / wall time of the
+    points inside the workers) of the 8-point sweep on ``workers`` worker processes."""
     t0 = time.perf_counter()
     client, cluster = open_client(workers)
     startup = time.perf_counter() - t0
@@ -48,11 +49,12 @@ def measure(workers: int, fmu_dir: str, stop: float) -> tuple[float, float, floa
             client.gather([client.submit(run_point, warm.task(p), pure=False, workers=[w])
                            for p, w in zip(warm.points, client.scheduler_info()["workers"])])
             p = plan(fmu_dir, out, stop)
-            point_times = []
+            times = []
             summary = execute(p, client, Path(out) / "run", progress=False,
-                              on_result=lambda row, result: point_times.append(result["wall_time"]))
+                              on_result=lambda row, result: times.append((result["wall_time"], result["cpu_time"])))
             assert summary.ok == POINTS, f"{summary.failed} point(s) failed"
-            return POINTS / summary.wall_time, startup, statistics.mean(point_times)
+            wall = sum(w for w, _ in times)
+            return POINTS / summary.wall_time, startup, wall / len(times), sum(c for _, c in times) / wall
     finally:
         client.close()
         cluster.close()
@@ -72,10 +74,10 @@ def main() -> int:
         rates: dict[int, list[float]] = {1: [], 2: []}
         for r in range(a.rounds):
             for workers in (1, 2):
-                rate, startup, per_point = measure(workers, fmu_dir, a.stop)
+                rate, startup, per_point, cpu_share = measure(workers, fmu_dir, a.stop)
                 rates[workers].append(rate)
                 print(f"round {r + 1}, {workers} worker(s): {rate:.3f} points/s, a point takes {per_point:.2f} s "
-                      f"in its worker, busy share {rate * per_point / workers:.2f} "
+                      f"in its worker (CPU {cpu_share:.2f} of it), busy share {rate * per_point / workers:.2f} "
                       f"({POINTS} points of {a.stop:g} s + twin; cluster start-up {startup:.1f} s, not counted)",
                       flush=True)
         print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -396,7 +396,7 @@ def plan_sweep(args) -> SweepPlan:
 def run_point(task: PointTask) -> dict:
     """Run the twin (if any) and the case of one point; never raises (a failure is in 'error')."""
     out = {"id": task.point_id, "metrics": {}, "error": "", "pid": os.getpid(), "series": None, "twin_series": None}
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
         twin = None
         if task.twin is not None:
@@ -419,6 +419,7 @@ def run_point(task: PointTask) -> dict:
         out["error"] = f"{type(exc).__name__}: {exc}"
     finally:
         out["wall_time"] = time.perf_counter() - wall0
+        out["cpu_time"] = time.process_time() - cpu0
     return out
 
 
