@@ -6,12 +6,14 @@ the first seed case, each point the case and its uncontrolled twin) on an embedd
     python benchmarks/bench_sweep_scaling.py [--stop 3] [--rounds 1] [--fmu-dir DIR]
 
 The clock runs from the first submission to the last row written (harness.sweep.execute); starting the cluster
-is timed separately and not counted. "a point takes" is the wall time of run_point inside the worker: if it
-grows from 1 to 2 workers, the workers are sharing cores with other processes; "busy share" is the fraction
-of the wall time the workers spent running points (1 = no overhead of the engine); "CPU" is the share of a
-point's wall time its worker process was on a core (below 1: it waited for one). Each worker runs one point before the clock starts (imports, first FMU
-load). With --rounds > 1 the two configurations alternate and the medians are compared. The machine's load
-average is printed before and after: other processes on the machine take cores from the 2-worker run.
+is timed separately and not counted. Each worker runs one point before the clock starts (imports, first FMU
+load). With --rounds > 1 the two configurations alternate and the medians are compared.
+
+Diagnostics, since the machine may be shared: "a point takes" is the wall time of run_point inside its worker
+(if it grows from 1 to 2 workers, the workers share cores with other processes); "CPU" is the share of that
+wall time the worker process was on a core (below 1: it waited for one); "busy share" is the fraction of the
+wall time the workers spent running points (1 = no overhead of the engine). The load average is printed before
+and after.
 """
 from __future__ import annotations
 

@@ -560,7 +560,6 @@ class SweepSummary:
     ok: int = 0
     failed: int = 0
     wall_time: float = 0.0
-    killed_retries: int = 0
 
 
 def execute(plan: SweepPlan, client, out: Path, progress: bool = True, on_result=None,
@@ -904,7 +903,8 @@ def add_sweep_arguments(parser) -> None:
                         help="controller FMU of the base scenario: a model name in the FMU folder or a .fmu path")
     parser.add_argument("--master", default=None, metavar="ALGORITHM", help="jacobi or gauss-seidel")
     parser.add_argument("--step", type=float, default=None, metavar="H", help="communication step in s (default 0.001)")
-    parser.add_argument("--stop", type=float, default=None, metavar="T", help="stop time in s (default: the scenario's)")
+    parser.add_argument("--stop", type=float, default=None, metavar="T",
+                        help="stop time in s (default: the scenario's)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE",
                         help="as in pipe-cosim run: a parameter for every point (INSTANCE.NAME=VALUE: one FMU)")
     parser.add_argument("--out", default="results/sweep", metavar="DIR",
