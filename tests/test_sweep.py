@@ -13,6 +13,7 @@ from fmu_support import built_fmus
 
 from harness.cli import build_parser, main
 from harness.metrics import KEYS, TWIN_KEYS
+from harness.recorder import read_csv
 from harness.sweep import STABILITY_KEYS, TABLE, execute, plan_sweep, read_table
 
 CASE = "appendix-w1-u0.5-ar"
@@ -94,9 +95,14 @@ def test_monte_carlo_perturbs_the_plant_only_and_matches_single_runs(capsys, fmu
     out = tmp_path / "mc"
     code, stdout, err = sweep(capsys, "--samples", "2", "--uncertain", "EI=5%", "--uncertain", "m_tip=20%",
                               "--seed", "7", "--stop", STOP, "--scheduler", cluster.scheduler_address,
-                              "--out", str(out), "--fmu-dir", fmu_dir)
+                              "--keep-timeseries", "--out", str(out), "--fmu-dir", fmu_dir)
     assert code == 0, err
     rows = read_table(out / TABLE)
+    for r in rows:
+        for name in ("timeseries.csv", "twin_timeseries.csv"):
+            series = read_csv(out / "timeseries" / r["point_id"] / name)
+            assert series["time"][-1] == pytest.approx(1.0) and len(series["time"]) == 101
+            assert "tip_lateral" in series and "v_a[1]" in series
     assert [r["sample"] for r in rows] == [0.0, 1.0] and all(r["status"] == "ok" for r in rows)
     for r in rows:
         assert abs(r["EI"] / 8.9782 - 1) <= 0.05 and abs(r["m_tip"] / 0.1 - 1) <= 0.2
