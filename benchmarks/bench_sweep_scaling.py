@@ -82,6 +82,7 @@ def main() -> int:
                       f"in its worker (CPU {cpu_share:.2f} of it), busy share {rate * per_point / workers:.2f} "
                       f"({POINTS} points of {a.stop:g} s + twin; cluster start-up {startup:.1f} s, not counted)",
                       flush=True)
+            print(f"round {r + 1}: ratio {rates[2][-1] / rates[1][-1]:.2f}", flush=True)
         print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     one, two = statistics.median(rates[1]), statistics.median(rates[2])
     ratio = two / one
