@@ -525,8 +525,6 @@ class Exerciser:
         return text
 
     def check_finite(self) -> str:
-        import numpy as np
-
         if not self.runs:
             self.reference()
         if not self.real_outputs:

@@ -27,6 +27,11 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="load and exercise FMI 2.0 co-simulation FMUs in child processes: "
                                          "a pass/fail line per check")
     add_check_arguments(check)
+    from .sweep import add_sweep_arguments
+
+    sweep = sub.add_parser("sweep", help="parameter study on Dask: grid or Monte Carlo over full co-simulations, "
+                                         "or --stability-map from the linearisation")
+    add_sweep_arguments(sweep)
     return parser
 
 
@@ -50,5 +55,10 @@ def main(argv=None) -> int:
         from .check import run_check_command
 
         return run_check_command(args)
+    if args.command == "sweep":
+        from .sweep import run_sweep_command
+
+        args.argv = list(sys.argv[1:] if argv is None else argv)
+        return run_sweep_command(args)
     parser.print_help(sys.stderr)
     return 2
