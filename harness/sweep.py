@@ -39,7 +39,11 @@ TABLE = "sweep.csv"
 MANIFEST = "sweep.json"
 STABILITY_TABLE = "stability.csv"
 STATUS_COLUMNS = ("status", "error")
-STABILITY_KEYS = ("max_real_part", "stable", "critical_frequency_hz", "critical_kind", "unstable_modes")
+STABILITY_KEYS = ("max_real_part", "stable", "critical_frequency_hz", "critical_kind", "unstable_modes",
+                  "equilibrium_tip_lateral", "tip_over_length")
+#: |equilibrium tip deflection| / L above which a map cell is hatched: the model keeps the foreshortening to
+#: second order in w' (moderate rotations), so far beyond this the linearisation describes the model, not a pipe
+LARGE_DEFLECTION = 0.1
 
 
 class SweepError(ScenarioError):
@@ -758,12 +762,14 @@ def stability_map(plan: SweepPlan, out: Path, progress: bool = True) -> Path:
     for p in tqdm(plan.points, desc="stability map", unit="point", disable=None if progress else True):
         row = {"point_id": p.id, **dict(p.values), "status": "ok", "error": ""}
         try:
-            r = modal_analysis(PipeModel(targets.plant_parameters(base + list(p.settings)), n))
+            params = targets.plant_parameters(base + list(p.settings))
+            r = modal_analysis(PipeModel(params, n))
             k = int(np.argmax(r.eigenvalues.real))
             scale = max(1.0, float(np.max(np.abs(r.eigenvalues))))
             row.update(max_real_part=float(r.eigenvalues.real[k]), stable=r.stable,
                        critical_frequency_hz=float(r.frequencies_hz[k]), critical_kind=r.kinds[k],
-                       unstable_modes=int(np.sum(r.eigenvalues.real > 1e-9 * scale)))
+                       unstable_modes=int(np.sum(r.eigenvalues.real > 1e-9 * scale)),
+                       equilibrium_tip_lateral=float(r.tip_lateral), tip_over_length=abs(r.tip_lateral) / params.L)
         except PlantError as exc:
             row.update(status="failed", error=str(exc))
         rows.append(row)
@@ -789,6 +795,7 @@ def _plot_stability(plan: SweepPlan, rows, path: Path, n: int) -> None:
     ax_x, ax_y = plan.axes
     growth = np.full((len(ax_y.values), len(ax_x.values)), np.nan)
     unstable = np.full_like(growth, np.nan)
+    large = np.zeros_like(growth)
     index = {(r[ax_x.name], r[ax_y.name]): r for r in rows}
     for j, y in enumerate(ax_y.values):
         for i, x in enumerate(ax_x.values):
@@ -796,6 +803,7 @@ def _plot_stability(plan: SweepPlan, rows, path: Path, n: int) -> None:
             if r["status"] == "ok":
                 growth[j, i] = r["max_real_part"]
                 unstable[j, i] = 0.0 if r["stable"] else 1.0
+                large[j, i] = 1.0 if r["tip_over_length"] > LARGE_DEFLECTION else 0.0
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     lim = float(np.nanmax(np.abs(growth))) if np.isfinite(growth).any() else 1.0
     im = ax.pcolormesh(_edges(ax_x.values), _edges(ax_y.values), growth, cmap="RdBu_r", vmin=-lim, vmax=lim,
@@ -803,10 +811,17 @@ def _plot_stability(plan: SweepPlan, rows, path: Path, n: int) -> None:
     fig.colorbar(im, ax=ax, label="largest real part of the eigenvalues (1/s)")
     if len(ax_x.values) > 1 and len(ax_y.values) > 1 and np.nanmin(unstable) < 0.5 < np.nanmax(unstable):
         ax.contour(ax_x.values, ax_y.values, unstable, levels=[0.5], colors="k", linewidths=1.5)
+    if large.any():  # hatch the cells whose equilibrium is beyond moderate deflection
+        from matplotlib.patches import Rectangle
+
+        ex, ey = _edges(ax_x.values), _edges(ax_y.values)
+        for j, i in zip(*np.nonzero(large)):
+            ax.add_patch(Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], fill=False, hatch="//",
+                                   edgecolor="0.35", linewidth=0.0))
     ax.set_xlabel(ax_x.name)
     ax.set_ylabel(ax_y.name)
-    ax.set_title(f"stability of the linearised plant ({plan.scenario.name} plant parameters, n = {n}); "
-                 "black: flutter boundary", fontsize=8)
+    ax.set_title(f"stability of the linearised plant ({plan.scenario.name} plant parameters, n = {n})\n"
+                 f"black: flutter boundary; hatched: |tip| > {LARGE_DEFLECTION:g} L at the equilibrium", fontsize=8)
     _save(fig, path)
 
 

@@ -255,5 +255,7 @@ def test_stability_map_agrees_with_pipe_cosim_modes(capsys, fmu_dir, tmp_path):
                      "--set", "piezo_stiffness=false"]) == 0
         modes = json.loads(capsys.readouterr().out)
         assert r["max_real_part"] == max(re for re, _ in modes["eigenvalues"])
+        assert r["equilibrium_tip_lateral"] == modes["equilibrium"]["tip_lateral"]
+        assert r["tip_over_length"] == abs(modes["equilibrium"]["tip_lateral"]) / 1.0  # L = 1 m
         assert bool(r["stable"]) == modes["stable"]
     assert {bool(r["stable"]) for r in rows} == {True, False}  # U = 30 m/s is past the flutter boundary
