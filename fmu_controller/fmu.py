@@ -38,6 +38,7 @@ class ControllerSlave(GuardedSlave):
         self._law = None
         self._preview = None  # law built from the current values before initialisation (initial unknowns)
         self._v = None  # cached output for the current inputs and law state
+        self._in = None  # cached (q, qd) arrays of the current input values
         super().__init__(**kwargs)
         n = self.n_modes
         self._q_names = indexed("q1", n) + indexed("q2", n)
@@ -105,8 +106,12 @@ class ControllerSlave(GuardedSlave):
         return nominal_actuator_matrix(params, self.n_modes), params.v_max
 
     def _inputs(self):
-        v = self._values
-        return (np.array([v[name] for name in self._q_names]), np.array([v[name] for name in self._qd_names]))
+        x = self._in
+        if x is None:
+            v = self._values
+            x = self._in = (np.array([v[name] for name in self._q_names]),
+                            np.array([v[name] for name in self._qd_names]))
+        return x
 
     def initialize(self, start_time):
         law = self.make_law()
@@ -117,6 +122,24 @@ class ControllerSlave(GuardedSlave):
         q, qd = self._inputs()
         self._law.advance(t + h, q, qd)
         self._v = None
+
+    fast_inputs = True  # inputs have no range: the default accept_inputs (finite) is check_value's test
+
+    def inputs_changed(self):
+        self._v = self._in = None
+
+    def output_reader(self, ports):
+        idx = [int(p.name[4:-1]) - 1 for p in ports]  # v_a[k]
+
+        def read():
+            v = self._v
+            if v is None:
+                if self._law is None:  # before initialisation: the general path
+                    return None
+                v = self._v = self._law.output(*self._inputs())
+            v = v.tolist()
+            return [v[k] for k in idx]
+        return read
 
     def output_value(self, port):
         if self._v is None:
@@ -130,7 +153,7 @@ class ControllerSlave(GuardedSlave):
         return float(self._v[int(port.name[4:-1]) - 1])
 
     def value_changed(self, port, old):
-        self._v = None
+        self._v = self._in = None
         if port.causality != "parameter":
             return
         self._preview = None
@@ -144,7 +167,7 @@ class ControllerSlave(GuardedSlave):
         return {"law": self._law.get_state()}
 
     def restore(self, core):
-        self._v = self._preview = None
+        self._v = self._preview = self._in = None
         if core is None:
             self._law = None
             return

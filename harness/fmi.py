@@ -3,8 +3,13 @@
 As in FMPy's ``fmi2.py``, every FMI call goes through one method, ``FMUInstance.call``, which checks
 the returned status: anything but fmi2OK (Warning, Discard, Error, Fatal) raises ``FMUCallError``
 with the instance name, the FMI function, the simulation time and the FMU's log messages. The
-methods above it (``set_values``, ``do_step``, the buffered ``get_reals``/``set_reals``) are small
-Pythonic helpers; the hot path of the master uses preallocated ctypes buffers.
+methods above it (``set_values``, ``do_step``, the buffered ``get_into``/``set_from``) are small
+Pythonic helpers; the hot path of the master uses preallocated ctypes buffers and ``bind``, the same
+checked call with its arguments bound once.
+
+FMI functions are called through FMPy's ctypes function objects (argument types as FMPy declares them)
+without FMPy's Python wrapper around each, which only logs calls (FMPy's ``fmiCallLogger``, then used
+as is) and turns a status above fmi2Warning into an exception; the status is checked here instead.
 """
 from __future__ import annotations
 
@@ -100,21 +105,54 @@ class FMUInstance:
         self._state = "instantiated"
 
     # -- the one place where FMI calls are made and checked ----------------------------------------------
+    def _function(self, function: str):
+        """The callable for ``function(component, ...)``: FMPy's ctypes function, or FMPy's method."""
+        raw = self._raw.get(function)
+        if raw is None:
+            functions = getattr(self.fmu, "_functions", None)  # FMPy >= 0.3.20: name -> ctypes function
+            if isinstance(functions, dict) and function in functions and self.fmu.fmiCallLogger is None:
+                raw = functions[function]
+            else:
+                raw = getattr(self.fmu, function)
+            self._raw[function] = raw
+        return raw
+
     def call(self, function: str, *args) -> int:
         """Call the raw FMI function ``function(component, *args)``; non-OK status raises FMUCallError."""
         try:
-            raw = self._raw.get(function)
-            if raw is None:
-                raw = self._raw[function] = getattr(self.fmu, function)
-            status = raw(self.fmu.component, *args)
+            status = self._function(function)(self.fmu.component, *args)
         except FMICallException as exc:
             status = exc.status
         except Exception as exc:  # a ctypes/argument problem: still name the FMU and the call
-            raise FMUCallError(self.name, f"{function} ({type(exc).__name__}: {exc})", self.time, None,
-                               self.take_messages()) from None
+            self._broken(function, exc)
         if status:
-            raise FMUCallError(self.name, function, self.time, status, self.take_messages())
+            self._failed(function, status)
         return status
+
+    def bind(self, function: str, *args):
+        """A callable without arguments doing ``call(function, *args)`` (arguments bound once, for hot loops)."""
+        fast = partial(self._function(function), self.fmu.component, *args)
+
+        def bound():
+            if self.fmu is None:  # closed: call() reports it
+                return self.call(function, *args)
+            try:
+                status = fast()
+            except FMICallException as exc:
+                status = exc.status
+            except Exception as exc:
+                self._broken(function, exc)
+            if status:
+                self._failed(function, status)
+            return status
+        return bound
+
+    def _failed(self, function: str, status: int):
+        raise FMUCallError(self.name, function, self.time, status, self.take_messages())
+
+    def _broken(self, function: str, exc: Exception):
+        raise FMUCallError(self.name, f"{function} ({type(exc).__name__}: {exc})", self.time, None,
+                           self.take_messages()) from None
 
     def _log(self, env, instance_name, status, category, message):
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
@@ -208,10 +246,10 @@ class FMUInstance:
 
     def getter(self, vrs, values, fmi_type: str = "Real"):
         """A no-argument callable doing ``get_into(vrs, values)`` (bound once, for the master's hot loop)."""
-        return partial(self.call, _RAW[fmi_type][1], vrs, len(vrs), values)
+        return self.bind(_RAW[fmi_type][1], vrs, len(vrs), values)
 
     def setter(self, vrs, values, fmi_type: str = "Real"):
-        return partial(self.call, _RAW[fmi_type][2], vrs, len(vrs), values)
+        return self.bind(_RAW[fmi_type][2], vrs, len(vrs), values)
 
     # -- life cycle -------------------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: float | None = None) -> None:

@@ -22,7 +22,8 @@ class Recorder:
             if dup:
                 raise HarnessError(f"recorder: column(s) {', '.join(sorted(dup))} recorded twice")
             vrs, values = inst.buffer(names)
-            self._sources.append((inst, vrs, values, np.ctypeslib.as_array(values), len(self.columns)))
+            col = len(self.columns)
+            self._sources.append((inst.getter(vrs, values), np.ctypeslib.as_array(values), col, col + len(names)))
             self.columns += names
         self._data = np.empty((max(int(capacity), 1), len(self.columns)))
         self._n = 0
@@ -32,9 +33,9 @@ class Recorder:
             self._data = np.concatenate([self._data, np.empty_like(self._data)])
         row = self._data[self._n]
         row[0] = t
-        for inst, vrs, values, view, col in self._sources:
-            inst.get_into(vrs, values)
-            row[col:col + len(view)] = view
+        for get, view, start, end in self._sources:  # one fmi2GetReal per FMU
+            get()
+            row[start:end] = view
         self._n += 1
 
     @property

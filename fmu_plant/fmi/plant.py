@@ -2,7 +2,10 @@
 
 A communication step of length h is integrated in ``ceil(h / max_internal_step)`` equal Newmark
 sub-steps with the actuator voltages held (zero-order hold), exactly as the monolithic runner does.
-Outputs are the state at the communication point; none depends directly on an input.
+Outputs are the state at the communication point; none depends directly on an input. q and qd are
+taken after every step; the derived outputs (sensor voltages, tip deflections, hub motion) are computed
+from that state when first read, with the same functions, so a master that reads only q and qd does not
+pay for them.
 """
 from __future__ import annotations
 
@@ -21,6 +24,7 @@ from .slave import MAX_SUBSTEPS, GuardedSlave
 
 #: Parameters that may change between communication steps; the model is rebuilt, the state kept.
 TUNABLE = ("U", "v_max", "damping_beta", "max_internal_step")
+_DERIVED = frozenset(("sensors", "tips", "hub"))  # output groups computed when first read
 HUB_PARAMETERS = ("omega", "t_spinup", "spinup_profile")
 
 ENUMERATIONS = {
@@ -82,13 +86,21 @@ class RotatingPipeSlave(GuardedSlave):
         self._model: PipeModel | None = None
         self._integ: NewmarkIntegrator | None = None
         self._params: PlantParameters | None = None
-        self._outputs: dict[str, float] = {}
         super().__init__(**kwargs)
         n = self.n_modes
         self._va = indexed("v_a", PipeModel.N_CHANNELS)
         self._vs = indexed("v_s", PipeModel.N_CHANNELS)
         self._q_names = indexed("q1", n) + indexed("q2", n)
         self._qd_names = indexed("q1_dot", n) + indexed("q2_dot", n)
+        # the outputs at the last communication point, one slot each, in groups computed together
+        groups = (("state", self._q_names + self._qd_names), ("sensors", self._vs),
+                  ("tips", ["tip_lateral", "tip_axial"]), ("hub", ["theta", "Omega", "Omega_dot"]))
+        self._slot = {name: k for k, name in enumerate(name for _, names in groups for name in names)}
+        self._group = [g for g, names in groups for _ in names]
+        self._first = {g: self._slot[names[0]] for g, names in groups}
+        self._out: list[float] = [math.nan] * len(self._slot)  # filled in place, never rebound
+        self._point = None  # (model, q, t) the derived outputs are computed from
+        self._missing = _DERIVED  # derived groups not yet computed for this point
 
     # -- ports ----------------------------------------------------------------------------------------
     def define_ports(self):
@@ -149,6 +161,12 @@ class RotatingPipeSlave(GuardedSlave):
             return v
         return port.check(value)
 
+    fast_inputs = True
+
+    def accept_inputs(self, names, values):
+        bound = self._values["v_max"] * (1 + 1e-12)  # as check_value
+        return math.isfinite(sum(values)) and max(map(abs, values)) <= bound
+
     def value_changed(self, port, old):
         if port.causality != "parameter" or self._mode != "stepping" or port.name == "max_internal_step":
             return
@@ -164,7 +182,24 @@ class RotatingPipeSlave(GuardedSlave):
     def output_value(self, port):
         if self._mode in ("instantiated", "initialization"):
             return self._rest_outputs()[port.name]
-        return self._outputs[port.name]
+        k = self._slot[port.name]
+        if self._group[k] in self._missing:
+            self._fill(self._group[k])
+        return self._out[k]
+
+    def output_reader(self, ports):
+        idx = [self._slot[p.name] for p in ports]
+        groups = sorted({self._group[k] for k in idx} & _DERIVED)
+        out = self._out
+
+        def read():
+            if self._mode not in ("stepping", "terminated"):
+                return None
+            for g in groups:
+                if g in self._missing:
+                    self._fill(g)
+            return [out[k] for k in idx]
+        return read
 
     def _hub(self, t):
         v = self._values
@@ -178,16 +213,25 @@ class RotatingPipeSlave(GuardedSlave):
         return out
 
     def _update_outputs(self, t: float) -> None:
-        m, integ = self._model, self._integ
-        q, qd = integ.q, integ.qd
-        out = dict(zip(self._q_names, q.tolist()))
-        out.update(zip(self._qd_names, qd.tolist()))
-        out.update(zip(self._vs, m.sensor_voltages(q).tolist()))
-        out["tip_lateral"] = m.tip_lateral(q)
-        out["tip_axial"] = m.tip_axial(q)
-        hub = m.hub(t)
-        out["theta"], out["Omega"], out["Omega_dot"] = hub.theta, hub.Omega, hub.Omega_dot
-        self._outputs = out
+        """The outputs at the communication point t: q and qd now, the derived ones when first read."""
+        integ = self._integ
+        q = integ.q
+        self._out[:len(q) + len(integ.qd)] = q.tolist() + integ.qd.tolist()
+        self._point = (self._model, q.copy(), t)
+        self._missing = _DERIVED
+
+    def _fill(self, group: str) -> None:
+        m, q, t = self._point
+        out, k = self._out, self._first[group]
+        if group == "sensors":
+            v = m.sensor_voltages(q).tolist()
+            out[k:k + len(v)] = v
+        elif group == "tips":
+            out[k], out[k + 1] = m.tip_lateral(q), m.tip_axial(q)
+        else:
+            hub = m.hub(t)
+            out[k], out[k + 1], out[k + 2] = hub.theta, hub.Omega, hub.Omega_dot
+        self._missing = self._missing - {group}
 
     # -- life cycle ---------------------------------------------------------------------------------
     def initialize(self, start_time):
@@ -218,8 +262,8 @@ class RotatingPipeSlave(GuardedSlave):
 
     def restore(self, core):
         if core is None:
-            self._model = self._integ = self._params = None
-            self._outputs = {}
+            self._model = self._integ = self._params = self._point = None
+            self._missing = _DERIVED
             return
         params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
         if self._model is None or params != self._params:

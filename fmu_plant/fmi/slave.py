@@ -9,6 +9,13 @@ fmi2Reset or fmi2SetFMUstate; a rejected fmi2Set* leaves the previous value in p
 
 The FMU state (fmi2GetFMUstate) is a deep copy of everything that determines the continuation:
 variable values, mode, time and the subclass's ``capture()`` (integrator or control-law internals).
+
+Fast paths (the co-simulation's per-step calls): fmi2GetReal of Real outputs and fmi2SetReal of Real
+inputs are planned once per list of value references (the master asks for the same lists every step).
+A get is answered by the subclass's ``output_reader`` for that list; a set of inputs whose values all pass
+``accept_inputs`` stores them at once and calls ``inputs_changed``. Anything else (another mode, a value
+that would be rejected, an exception) goes through the general per-variable path, which gives the same
+values and the same messages, so the fast paths change nothing observable.
 """
 from __future__ import annotations
 
@@ -31,6 +38,8 @@ CODE_PACKAGE = __name__.split(".")[0] if __name__.startswith("pipecosim_") else 
 _VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean, "String": String}
 _EXPECTED = (ValueError, PlantError)  # errors with a message for the user (PortError, ParameterError, ...)
 MAX_SUBSTEPS = 1_000_000
+MAX_PLANS = 64  # value-reference lists remembered per direction (an importer uses a handful)
+_UNPLANNED = object()
 
 _NAMESPACES: list = []
 
@@ -50,6 +59,11 @@ def keep_namespace(namespace: dict) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
     except Exception:  # no C API through ctypes: hold it (safe until interpreter shutdown)
         _NAMESPACES.append(namespace)
+
+
+def _step_call(current_time, step_size) -> str:
+    """The fmi2DoStep call as named in messages (formatted only for a message)."""
+    return f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)"
 
 
 class GuardedSlave(Fmi2Slave):
@@ -81,6 +95,8 @@ class GuardedSlave(Fmi2Slave):
         self._failed: str | None = None
         self._start_time = 0.0
         self._time = 0.0
+        self._get_plans: dict[tuple, Any] = {}  # vr list -> output_reader(...) or None
+        self._set_plans: dict[tuple, Any] = {}  # vr list -> input names or None
 
     # -- to be provided by subclasses ----------------------------------------------------------------
     def define_ports(self) -> Iterable[Port]:
@@ -112,6 +128,24 @@ class GuardedSlave(Fmi2Slave):
     def value_changed(self, port: Port, old) -> None:
         """Hook after a value was stored; raise a ValueError to reject it (the old value is restored)."""
 
+    #: True if ``accept_inputs`` and ``inputs_changed`` stand for ``check_value`` and ``value_changed`` on
+    #: Real inputs, so that a whole fmi2SetReal of inputs can be stored at once.
+    fast_inputs: ClassVar[bool] = False
+
+    def accept_inputs(self, names: list[str], values: list[float]) -> bool:
+        """True if every value (a float) would pass ``check_value`` unchanged; False sends the call through
+        the general path, which names the bad value. Default: every value finite (ports without a range)."""
+        return math.isfinite(sum(values))  # a finite sum: no inf or nan among the values
+
+    def inputs_changed(self) -> None:
+        """Hook after the fast path stored new input values (``value_changed`` for inputs)."""
+
+    def output_reader(self, ports: list[Port]):
+        """Optional fast path of fmi2GetReal for these Real outputs: a callable without arguments returning
+        their values (a list of floats, the same as ``output_value`` gives), or None when the general path
+        must answer this time (e.g. before initialisation). None: no fast path for this list."""
+        return None
+
     # -- registration and messages ------------------------------------------------------------------
     def _register(self, port: Port) -> None:
         cls = _VARIABLE_CLASSES[port.type]
@@ -139,6 +173,44 @@ class GuardedSlave(Fmi2Slave):
         if port.causality == "output":
             return self.output_value(port)
         return self._values[port.name]
+
+    def _plan(self, plans: dict, key: tuple, make):
+        if len(plans) >= MAX_PLANS:
+            plans.clear()
+        try:
+            plan = make(key)
+        except Exception:  # no plan: the general path answers (and reports)
+            plan = None
+        plans[key] = plan
+        return plan
+
+    def _plan_get(self, vrs: tuple):
+        """A reader for Real outputs, optionally followed by other Real variables (as a recorder asks)."""
+        ports = [self._by_vr.get(vr) for vr in vrs]
+        if not ports or any(p is None or p.fmi_type != "Real" for p in ports):
+            return None
+        n_out = sum(p.causality == "output" for p in ports)
+        if n_out == 0 or any(p.causality == "output" for p in ports[n_out:]):
+            return None
+        read_outputs = self.output_reader(ports[:n_out])
+        if read_outputs is None or n_out == len(ports):
+            return read_outputs
+        names = [p.name for p in ports[n_out:]]
+
+        def read():
+            out = read_outputs()
+            if out is not None:
+                values = self._values
+                out += [float(values[name]) for name in names]
+            return out
+        return read
+
+    def _plan_set(self, vrs: tuple):
+        ports = [self._by_vr.get(vr) for vr in vrs]
+        if not ports or any(p is None or p.fmi_type != "Real" or p.causality != "input" or p.variability == "constant"
+                            or p.low is not None or p.high is not None for p in ports):
+            return None
+        return [p.name for p in ports]
 
     def _get(self, fmi_type: str, vrs) -> list:
         fallback = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}[fmi_type]
@@ -197,6 +269,17 @@ class GuardedSlave(Fmi2Slave):
                 self._error(self._internal(f"{call} of {port.name if port else vr!r}", exc))
 
     def get_real(self, vrs):
+        key = tuple(vrs)
+        reader = self._get_plans.get(key, _UNPLANNED)
+        if reader is _UNPLANNED:
+            reader = self._plan(self._get_plans, key, self._plan_get)
+        if reader is not None:
+            try:
+                out = reader()
+            except Exception:  # the general path answers and reports
+                out = None
+            if out is not None:
+                return out
         return self._get("Real", vrs)
 
     def get_integer(self, vrs):
@@ -209,6 +292,24 @@ class GuardedSlave(Fmi2Slave):
         return self._get("String", vrs)
 
     def set_real(self, vrs, values):
+        if self.fast_inputs and self._mode != "terminated":
+            key = tuple(vrs)
+            names = self._set_plans.get(key, _UNPLANNED)
+            if names is _UNPLANNED:
+                names = self._plan(self._set_plans, key, self._plan_set)
+            if names is not None:
+                try:
+                    xs = [float(v) for v in values]
+                    ok = len(xs) == len(names) and self.accept_inputs(names, xs)
+                except Exception:
+                    ok = False
+                if ok:
+                    try:
+                        self._values.update(zip(names, xs))
+                        self.inputs_changed()
+                    except Exception as exc:
+                        self._error(self._internal("fmi2SetReal", exc))
+                    return
         self._set("Real", vrs, values)
 
     def set_integer(self, vrs, values):
@@ -251,31 +352,34 @@ class GuardedSlave(Fmi2Slave):
     def terminate(self, *args, **kwargs):
         self._mode = "terminated"
 
+    def _refused(self, t: float, h: float) -> str | None:
+        """Why fmi2DoStep(t, h) cannot be done now, or None."""
+        if self._failed is not None:
+            return (f"refused, the FMU stopped after an error ({self._failed}); "
+                    "call fmi2Reset or restore a saved state with fmi2SetFMUstate")
+        if self._mode != "stepping":
+            return f"refused in mode {self._mode!r}; accepted: after fmi2ExitInitializationMode"
+        if not (math.isfinite(h) and h > 0):
+            return f"communicationStepSize = {h!r} s is not accepted; accepted: a finite number > 0 s"
+        if not (math.isfinite(t) and abs(t - self._time) <= 1e-9 * max(1.0, abs(t), abs(self._time))):
+            return (f"currentCommunicationPoint = {t!r} s is not accepted; accepted: the FMU's "
+                    f"time {self._time!r} s (the end of the previous step or of a restored state)")
+        return None
+
     def do_step(self, current_time, step_size, *args, **kwargs) -> bool:
-        call = f"fmi2DoStep(t = {current_time!r} s, h = {step_size!r} s)"
         try:
-            if self._failed is not None:
-                self._error(f"{call}: refused, the FMU stopped after an error ({self._failed}); "
-                            "call fmi2Reset or restore a saved state with fmi2SetFMUstate")
-                return False
-            if self._mode != "stepping":
-                self._error(f"{call}: refused in mode {self._mode!r}; accepted: after fmi2ExitInitializationMode")
-                return False
             t, h = float(current_time), float(step_size)
-            if not (math.isfinite(h) and h > 0):
-                self._error(f"{call}: communicationStepSize = {h!r} s is not accepted; accepted: a finite number > 0 s")
-                return False
-            if not (math.isfinite(t) and abs(t - self._time) <= 1e-9 * max(1.0, abs(t), abs(self._time))):
-                self._error(f"{call}: currentCommunicationPoint = {t!r} s is not accepted; accepted: the FMU's "
-                            f"time {self._time!r} s (the end of the previous step or of a restored state)")
-                return False
-            self.step(t, h)
-            self._time = t + h
-            return True
+            why = self._refused(t, h)
+            if why is None:
+                self.step(t, h)
+                self._time = t + h
+                return True
         except _EXPECTED as exc:
-            self._fail(f"{call}: {exc}")
+            self._fail(f"{_step_call(current_time, step_size)}: {exc}")
         except Exception as exc:
-            self._fail(self._internal(call, exc))
+            self._fail(self._internal(_step_call(current_time, step_size), exc))
+        else:
+            self._error(f"{_step_call(current_time, step_size)}: {why}")
         return False
 
     # -- FMU state ----------------------------------------------------------------------------------
