@@ -3,15 +3,19 @@ and run monolithically (harness/monolithic.py, same integrator, same step, same 
 process; prints the wall times and their ratio (target: co-simulation / monolithic <= 1.25). Then times the
 whole default ``pipe-cosim run`` (all scenarios, figures and report) in a subprocess.
 
-    python benchmarks/bench_cosim_overhead.py [--rounds 3] [--stop 20] [--case appendix-w1-u0.5-ar]
+    python benchmarks/bench_cosim_overhead.py [--rounds 5] [--stop 20] [--case appendix-w1-u0.5-ar]
                                                [--skip-default-run]
 
 Both sides record every 10 ms, as ``pipe-cosim run`` does. "total" includes loading and initialising the FMUs
-(co-simulation) or building the model (monolithic); "loop" is the stepping alone.
+(co-simulation) or building the model (monolithic); "loop" is the stepping alone. The order within a round
+alternates (monolithic first in odd rounds, co-simulation first in even ones), so that a machine that gets
+slower or faster during the benchmark does not favour one side; the load average is printed before and after,
+since other processes on the machine change both wall times (the CPU-time ratio is less sensitive to them).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -66,7 +70,7 @@ def monolithic(scenario, stop: float):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--stop", type=float, default=20.0)
     ap.add_argument("--case", default="appendix-w1-u0.5-ar")
     ap.add_argument("--skip-default-run", action="store_true")
@@ -77,9 +81,14 @@ def main(argv=None) -> int:
         fmu_dir = Path(tmp) / "fmus"
         build_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
         co, mono = [], []
+        load0 = os.getloadavg()[0]
         for k in range(args.rounds):  # in turns, so drifts of the machine hit both alike
-            mono.append(monolithic(scenario, args.stop))
-            co.append(cosim(fmu_dir, scenario, args.stop))
+            if k % 2 == 0:
+                mono.append(monolithic(scenario, args.stop))
+                co.append(cosim(fmu_dir, scenario, args.stop))
+            else:
+                co.append(cosim(fmu_dir, scenario, args.stop))
+                mono.append(monolithic(scenario, args.stop))
             print(f"round {k + 1}: co-simulation {co[-1][0]:.2f} s (loop {co[-1][1]:.2f} s), "
                   f"monolithic {mono[-1][0]:.2f} s (loop {mono[-1][1]:.2f} s)")
         diff = np.abs(co[-1][2] - mono[-1][2]).max() / np.abs(mono[-1][2]).max()
@@ -92,7 +101,9 @@ def main(argv=None) -> int:
               f"(target <= {TARGET}: {'met' if ct / ml <= TARGET else 'missed'})")
         pairs = sorted(c[0] / m[0] for c, m in zip(co, mono))
         cpu = statistics.median(c[3] for c in co) / statistics.median(m[3] for m in mono)
-        print(f"  per-round ratios {', '.join(f'{r:.2f}' for r in pairs)}; CPU-time ratio of the loops {cpu:.3f}")
+        print(f"  per-round ratios {', '.join(f'{r:.2f}' for r in pairs)} (median {statistics.median(pairs):.3f}); "
+              f"CPU-time ratio of the loops {cpu:.3f}")
+        print(f"  load average (1 min) before {load0:.2f}, after {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
         print(f"  max |tip_lateral difference| / peak: {diff:.2e} (same coupling: round-off)")
     if not args.skip_default_run:
         with tempfile.TemporaryDirectory(prefix="bench-run-") as tmp:
