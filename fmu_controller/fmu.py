@@ -43,6 +43,7 @@ class ControllerSlave(GuardedSlave):
         n = self.n_modes
         self._q_names = indexed("q1", n) + indexed("q2", n)
         self._qd_names = indexed("q1_dot", n) + indexed("q2_dot", n)
+        self._in_names = self._q_names + self._qd_names
 
     # -- ports ----------------------------------------------------------------------------------------
     def define_ports(self):
@@ -125,8 +126,13 @@ class ControllerSlave(GuardedSlave):
 
     fast_inputs = True  # inputs have no range: the default accept_inputs (finite) is check_value's test
 
-    def inputs_changed(self):
-        self._v = self._in = None
+    def inputs_changed(self, names, values):
+        self._v = None
+        if names == self._in_names:  # all inputs in the plant's output order: the arrays straight away
+            m = len(self._q_names)
+            self._in = (np.array(values[:m]), np.array(values[m:]))
+        else:
+            self._in = None
 
     def output_reader(self, ports):
         idx = [int(p.name[4:-1]) - 1 for p in ports]  # v_a[k]

@@ -90,6 +90,7 @@ class FMUInstance:
         except Exception as exc:
             shutil.rmtree(self._tmp, ignore_errors=True)
             raise HarnessError(f"FMU '{name}': cannot load {self.path} ({exc})") from None
+        self._step = None  # bound fmi2DoStep (do_step)
         self._callbacks = fmi2CallbackFunctions()
         self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference: the FMU calls it
         self._callbacks.logger = self._logger
@@ -130,14 +131,15 @@ class FMUInstance:
         return status
 
     def bind(self, function: str, *args):
-        """A callable without arguments doing ``call(function, *args)`` (arguments bound once, for hot loops)."""
+        """A callable doing ``call(function, *args, *more)`` for its arguments ``more`` (often none), with
+        ``args`` bound once: for the master's and the recorder's per-step calls."""
         fast = partial(self._function(function), self.fmu.component, *args)
 
-        def bound():
+        def bound(*more):
             if self.fmu is None:  # closed: call() reports it
-                return self.call(function, *args)
+                return self.call(function, *args, *more)
             try:
-                status = fast()
+                status = fast(*more)
             except FMICallException as exc:
                 status = exc.status
             except Exception as exc:
@@ -266,7 +268,9 @@ class FMUInstance:
 
     def do_step(self, t: float, h: float) -> None:
         self.time = t
-        self.call("fmi2DoStep", t, h, fmi2True)
+        if self._step is None:
+            self._step = self.bind("fmi2DoStep")
+        self._step(t, h, fmi2True)
         self.time = t + h
 
     def close(self) -> None:

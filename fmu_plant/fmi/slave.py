@@ -137,8 +137,8 @@ class GuardedSlave(Fmi2Slave):
         the general path, which names the bad value. Default: every value finite (ports without a range)."""
         return math.isfinite(sum(values))  # a finite sum: no inf or nan among the values
 
-    def inputs_changed(self) -> None:
-        """Hook after the fast path stored new input values (``value_changed`` for inputs)."""
+    def inputs_changed(self, names: list[str], values: list[float]) -> None:
+        """Hook after the fast path stored these input values (``value_changed`` for inputs)."""
 
     def output_reader(self, ports: list[Port]):
         """Optional fast path of fmi2GetReal for these Real outputs: a callable without arguments returning
@@ -299,14 +299,14 @@ class GuardedSlave(Fmi2Slave):
                 names = self._plan(self._set_plans, key, self._plan_set)
             if names is not None:
                 try:
-                    xs = [float(v) for v in values]
+                    xs = list(map(float, values))
                     ok = len(xs) == len(names) and self.accept_inputs(names, xs)
                 except Exception:
                     ok = False
                 if ok:
                     try:
                         self._values.update(zip(names, xs))
-                        self.inputs_changed()
+                        self.inputs_changed(names, xs)
                     except Exception as exc:
                         self._error(self._internal("fmi2SetReal", exc))
                     return
