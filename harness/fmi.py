@@ -110,7 +110,7 @@ class FMUInstance:
         """The callable for ``function(component, ...)``: FMPy's ctypes function, or FMPy's method."""
         raw = self._raw.get(function)
         if raw is None:
-            functions = getattr(self.fmu, "_functions", None)  # FMPy >= 0.3.20: name -> ctypes function
+            functions = getattr(self.fmu, "_functions", None)  # FMPy's name -> ctypes function (0.3.x)
             if isinstance(functions, dict) and function in functions and self.fmu.fmiCallLogger is None:
                 raw = functions[function]
             else:
@@ -133,6 +133,8 @@ class FMUInstance:
     def bind(self, function: str, *args):
         """A callable doing ``call(function, *args, *more)`` for its arguments ``more`` (often none), with
         ``args`` bound once: for the master's and the recorder's per-step calls."""
+        if self.fmu is None:  # closed: call() reports it
+            return partial(self.call, function, *args)
         fast = partial(self._function(function), self.fmu.component, *args)
 
         def bound(*more):
