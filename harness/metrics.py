@@ -11,6 +11,16 @@
 - ``settling_time``: the earliest time after which the lateral tip deflection stays within
   ``settling_band`` (default 5 %) of its peak around its final value (mean over the last second).
 - ``peak_voltage``/``rms_voltage``: max |v_a| and RMS over all channels and the whole run, with ``v_max``.
+
+Stability of a run (``stability``; columns of ``pipe-cosim sweep``, not of metrics.json):
+
+- ``oscillation_growth_rate`` (1/s): of the lateral oscillation (deflection minus quasi-static part) after
+  the spin-up, ln(RMS over the last third / RMS over the first third) / (time between the thirds' centres):
+  the exponent sigma of an oscillation growing or decaying like exp(sigma t); nan when less than
+  ``STABILITY_MIN_WINDOW`` s follow the spin-up, or the oscillation is below ``STABILITY_FLOOR`` of the
+  peak deflection (nothing left to grow or decay).
+- ``stable``: the growth rate is at most ``STABLE_GROWTH`` (an oscillation bounded to within 5 % per second:
+  decaying, steady or a saturated limit cycle); None where the growth rate is nan.
 """
 from __future__ import annotations
 
@@ -23,6 +33,12 @@ KEYS = ("lateral_deflection_rms", "lateral_deflection_reduction_db", "lateral_pe
         "lateral_oscillation_rms", "axial_deflection_rms", "axial_deflection_reduction_db", "axial_peak",
         "axial_oscillation_rms", "settling_time", "peak_voltage", "rms_voltage", "v_max")
 TWIN_KEYS = ("lateral_deflection_reduction_db", "lateral_peak_reduction_db", "axial_deflection_reduction_db")
+
+
+STABILITY_KEYS = ("oscillation_growth_rate", "stable")
+STABILITY_MIN_WINDOW = 2.0  # s after the spin-up
+STABILITY_FLOOR = 1e-9  # of the peak |tip_lateral|
+STABLE_GROWTH = 0.05  # 1/s
 
 
 def quasi_static(time: np.ndarray, x: np.ndarray, cutoff_hz: float) -> np.ndarray:
@@ -106,3 +122,27 @@ def compute(series: dict, v_max: float, spinup_end: float, cutoff_hz: float = 0.
         out["lateral_peak_reduction_db"] = reduction_db(u["lateral_peak"], m["lateral_peak"])
         out["axial_deflection_reduction_db"] = reduction_db(u["axial_deflection_rms"], m["axial_deflection_rms"])
     return {k: out[k] for k in KEYS if k in out}
+
+
+def oscillation_growth_rate(time, x, spinup_end: float, cutoff_hz: float) -> float:
+    """Growth rate (1/s) of the oscillatory part of x after the spin-up (module docstring); nan if undefined."""
+    time, x = np.asarray(time, float), np.asarray(x, float)
+    osc = x - quasi_static(time, x, cutoff_hz)
+    after = time >= spinup_end - 1e-12
+    t, y = time[after], osc[after]
+    if t.size < 6 or t[-1] - t[0] < STABILITY_MIN_WINDOW:
+        return math.nan
+    third = (t[-1] - t[0]) / 3.0
+    first, last = t <= t[0] + third, t >= t[-1] - third
+    r_first, r_last = rms(y[first]), rms(y[last])
+    peak = float(np.abs(x).max())
+    if not (r_first > STABILITY_FLOOR * peak and r_last > STABILITY_FLOOR * peak):
+        return math.nan
+    centres = float(np.mean(t[last]) - np.mean(t[first]))
+    return math.log(r_last / r_first) / centres
+
+
+def stability(series: dict, spinup_end: float, cutoff_hz: float = 0.4) -> dict:
+    """{"oscillation_growth_rate": sigma (1/s), "stable": bool or None} of one run's lateral tip deflection."""
+    g = oscillation_growth_rate(series["time"], series["tip_lateral"], spinup_end, cutoff_hz)
+    return {"oscillation_growth_rate": g, "stable": None if math.isnan(g) else bool(g <= STABLE_GROWTH)}

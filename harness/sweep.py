@@ -170,7 +170,8 @@ class SweepPlan:
 
     @property
     def columns(self) -> list[str]:
-        return ["point_id"] + self.parameter_columns + list(self.metric_keys) + list(STATUS_COLUMNS)
+        return (["point_id"] + self.parameter_columns + list(self.metric_keys) + list(metrics_mod.STABILITY_KEYS)
+                + list(STATUS_COLUMNS))
 
     def task(self, p: Point) -> PointTask:
         s, t = self.scenario, self.twin
@@ -183,6 +184,9 @@ class SweepPlan:
         metrics = result.get("metrics") or {}
         for k in self.metric_keys:
             row[k] = metrics.get(k)
+        stability = result.get("stability") or {}
+        for k in metrics_mod.STABILITY_KEYS:
+            row[k] = stability.get(k)
         row["status"] = "failed" if result.get("error") else "ok"
         row["error"] = result.get("error") or ""
         return row
@@ -419,6 +423,9 @@ def run_point(task: PointTask) -> dict:
             out["error"] = f"{task.scenario.name}: {result.error}"
         else:
             out["metrics"] = scenario_metrics(result, twin) or {}
+            if result.series is not None and len(result.series["time"]) >= 2:
+                out["stability"] = metrics_mod.stability(result.series, result.spinup_end,
+                                                         task.scenario.quasi_static_cutoff_hz)
     except Exception as exc:  # anything unexpected fails this point only, with its message
         out["error"] = f"{type(exc).__name__}: {exc}"
     finally:

@@ -126,3 +126,26 @@ def test_the_harness_talks_to_fmus_only():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fmu_plant', 'fmu_controller')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+# -- stability of a run (pipe-cosim sweep columns) ------------------------------------------------------------
+@pytest.mark.parametrize("sigma", [-0.3, 0.0, 0.02, 0.2])
+def test_oscillation_growth_rate_is_the_exponent_of_the_oscillation(sigma):
+    """x = quasi-static ramp + exp(sigma t) sin(2 pi 3 t): the rate over the window after the spin-up is sigma
+    (the thirds' RMS ratio of an exponential envelope is exp(sigma * distance of their centres))."""
+    t = np.arange(0.0, 20.0 + 1e-9, 0.01)
+    x = 1e-2 * np.minimum(t / 8.0, 1.0) + 1e-3 * np.exp(sigma * (t - 8.0)) * np.sin(2 * np.pi * 3.0 * t)
+    g = metrics.oscillation_growth_rate(t, x, 8.0, 0.4)
+    assert abs(g - sigma) < 2e-3, (g, sigma)
+    s = metrics.stability({"time": t, "tip_lateral": x}, 8.0)
+    assert s["stable"] is (sigma <= metrics.STABLE_GROWTH)
+
+
+def test_growth_rate_is_undefined_without_a_window_or_an_oscillation():
+    t = np.arange(0.0, 9.0 + 1e-9, 0.01)  # 1 s after the spin-up: too short
+    x = 1e-3 * np.sin(2 * np.pi * 3.0 * t)
+    assert math.isnan(metrics.oscillation_growth_rate(t, x, 8.0, 0.4))
+    t = np.arange(0.0, 20.0 + 1e-9, 0.01)
+    steady = np.full_like(t, -1e-2)  # a held deflection: no oscillation to grow or decay
+    assert metrics.stability({"time": t, "tip_lateral": steady}, 8.0)["stable"] is None
+    assert math.isnan(metrics.oscillation_growth_rate(t, steady, 8.0, 0.4))

@@ -5,6 +5,7 @@ reruns that skip finished points, bad specifications (exit 2 before any work) an
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 
@@ -67,8 +68,10 @@ def test_grid_on_two_workers_equals_single_runs_and_reruns_skip(capsys, fmu_dir,
     assert "on 2 Dask worker(s) (LocalCluster)" in err
     rows = read_table(out / TABLE)
     header = (out / TABLE).read_text().splitlines()[0].split(",")
-    assert header == ["point_id", "omega", "U", *KEYS, "status", "error"]
+    assert header == ["point_id", "omega", "U", *KEYS, "oscillation_growth_rate", "stable", "status", "error"]
     assert sorted((r["omega"], r["U"]) for r in rows) == [(1.0, 0.5), (1.0, 1.0), (2.0, 0.5), (2.0, 1.0)]
+    # 1 s runs end before the 8 s spin-up does: no post-spin-up window, so the stability columns stay empty
+    assert all(math.isnan(r["oscillation_growth_rate"]) and math.isnan(r["stable"]) for r in rows)
     assert len({r["point_id"] for r in rows}) == 4 and all(r["status"] == "ok" for r in rows)
     for r in rows:
         m = single_run(capsys, tmp_path, fmu_dir, [f"omega={r['omega']!r}", f"U={r['U']!r}"])
@@ -138,7 +141,8 @@ def test_failing_point_is_recorded_and_the_sweep_goes_on(capsys, fmu_dir, tmp_pa
                               "--out", str(out), "--fmu-dir", fmu_dir)
     assert code == 0, err
     header = (out / TABLE).read_text().splitlines()[0].split(",")
-    assert header == ["point_id", "U", *[k for k in KEYS if k not in TWIN_KEYS], "status", "error"]
+    assert header == ["point_id", "U", *[k for k in KEYS if k not in TWIN_KEYS], "oscillation_growth_rate", "stable",
+                      "status", "error"]
     ok, failed = read_table(out / TABLE)
     assert ok["U"] == 0.5 and ok["status"] == "ok" and ok["error"] == "" and ok["lateral_peak"] > 0
     assert failed["U"] == 40.0 and failed["status"] == "failed"
