@@ -158,7 +158,8 @@ def python_runtime() -> dict[str, str]:
     """The Python this build runs in, recorded in the shim for importers that have no Python of their own.
 
     PIPECOSIM_LIBPYTHON(_PATH): the shared libpython (soname, and its full path); PIPECOSIM_PYTHON_VERSION:
-    major.minor; PIPECOSIM_SITE_DIRS: the site-packages directories (':'-separated) holding numpy and scipy.
+    major.minor; PIPECOSIM_SITE_DIRS: the site-packages directories (':'-separated) holding numpy and scipy;
+    PIPECOSIM_PYTHON_HOME: the installation prefix (sys.base_prefix), the fallback for Py_SetPythonHome.
     Empty values where the interpreter has no shared libpython (a static build): the importer must then be a
     Python process or set PIPECOSIM_LIBPYTHON.
     """
@@ -177,6 +178,7 @@ def python_runtime() -> dict[str, str]:
         "PIPECOSIM_LIBPYTHON_PATH": str(Path(libdir, soname).resolve()) if shared else "",
         "PIPECOSIM_PYTHON_VERSION": f"{sys.version_info.major}.{sys.version_info.minor}",
         "PIPECOSIM_SITE_DIRS": ":".join(dict.fromkeys(sites)),
+        "PIPECOSIM_PYTHON_HOME": str(Path(sys.base_prefix).resolve()),
     }
 
 
@@ -313,7 +315,9 @@ visibility, starts the interpreter once (it is never finalized), puts the record
 <code>{e(lib)}</code>, site directories</p><ul>{sites}</ul>
 <p>Environment variables (only read when the importing process has no Python): <code>PIPECOSIM_LIBPYTHON</code>,
 the path (or soname) of the libpython to load instead; <code>PIPECOSIM_PYTHONPATH</code>, site directories
-(separated by <code>:</code>) to use instead of the recorded ones. When no matching Python is found,
+(separated by <code>:</code>) to use instead of the recorded ones; <code>PIPECOSIM_PYTHONHOME</code>, the
+installation prefix of that libpython (default: found from the library's location, else the recorded
+<code>{e(rt["PIPECOSIM_PYTHON_HOME"])}</code>). When no matching Python is found,
 <code>fmi2Instantiate</code> logs the reason with status fmi2Error and returns NULL. In a Python importer (FMPy,
 libcosimpy) the importer's interpreter and its packages are used and nothing of this applies. On win64 the
 binary is PythonFMU's, linked against <code>python3.dll</code>: Windows finds it on the DLL search path (a

@@ -42,9 +42,12 @@ def host(tmp_path_factory) -> Path:
 
 
 def clean_env(**extra) -> dict:
-    """What a C tool started from a desktop or a plain shell has: no Python-related variables at all."""
-    keep = {k: os.environ[k] for k in ("PATH", "HOME", "LANG", "TMPDIR") if k in os.environ}
-    return {**keep, **extra}
+    """What a C tool started from a desktop or a plain shell has: no Python-related variables at all, and the
+    system's PATH, whose python3 (if any) need not be the Python the FMU was built with (on this project's
+    machines /usr/bin/python3 is Debian's 3.11, the FMUs are built with another 3.11: the interpreter must not
+    take its standard library from the python3 on PATH)."""
+    keep = {k: os.environ[k] for k in ("HOME", "LANG", "TMPDIR") if k in os.environ}
+    return {"PATH": "/usr/local/bin:/usr/bin:/bin", **keep, **extra}
 
 
 def run_host(host: Path, fmu: Path, unzip: Path, out: str, inputs: dict, env: dict, steps: int = STEPS):

@@ -27,6 +27,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <wchar.h>
 
 #include "fmi2Functions.h"
 
@@ -41,6 +42,9 @@
 #endif
 #ifndef PIPECOSIM_SITE_DIRS
 #define PIPECOSIM_SITE_DIRS ""
+#endif
+#ifndef PIPECOSIM_PYTHON_HOME
+#define PIPECOSIM_PYTHON_HOME ""
 #endif
 
 #define STATE_MAGIC "pipe-cosim FMU state v1\n"
@@ -126,12 +130,48 @@ static int add_site_dirs(void)
     return 0;
 }
 
+/* The installation prefix of the libpython just loaded, for Py_SetPythonHome: without it the interpreter derives
+ * its prefix from the first "python3" on the importer's PATH, which may be another installation of the same
+ * version, and then imports that one's standard library (numpy fails on a foreign datetime module).
+ * PIPECOSIM_PYTHONHOME if set; else the nearest of the library's ancestor directories P with
+ * P/lib/pythonX.Y/os.py; else the prefix recorded at build time. NULL when none exists. */
+static const char* python_home(void* symbol, const char* version)
+{
+    static char home[4096];
+    const char* env = getenv("PIPECOSIM_PYTHONHOME");
+    if (env != NULL && env[0] != '\0') return env;
+    char xy[16] = "";
+    const char* dot = version ? strchr(version, '.') : NULL;
+    if (dot != NULL) {
+        size_t n = strspn(dot + 1, "0123456789");
+        snprintf(xy, sizeof xy, "%.*s", (int)(dot + 1 + n - version), version);
+    }
+    Dl_info info;
+    if (xy[0] && symbol != NULL && dladdr(symbol, &info) && info.dli_fname != NULL) {
+        snprintf(home, sizeof home, "%s", info.dli_fname);
+        for (int up = 0; up < 4; up++) {
+            char* slash = strrchr(home, '/');
+            if (slash == NULL || slash == home) break;
+            *slash = '\0';
+            char probe[4200];
+            snprintf(probe, sizeof probe, "%s/lib/python%s/os.py", home, xy);
+            FILE* f = fopen(probe, "r");
+            if (f != NULL) {
+                fclose(f);
+                return home;
+            }
+        }
+    }
+    return PIPECOSIM_PYTHON_HOME[0] ? PIPECOSIM_PYTHON_HOME : NULL;
+}
+
 /* pythonfmu's library needs the Python C API in the process, with global visibility (numpy's extension modules
  * need it too); a C importer that opened this library with local scope has none. 0 when Python is ready;
  * otherwise inner.error says why. */
 static int load_python(void)
 {
     void* initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    int loaded_here = initialized == NULL;
     if (initialized == NULL) {
         const char* env = getenv("PIPECOSIM_LIBPYTHON");
         const char* from_env = env != NULL && env[0] != '\0' ? env : NULL;
@@ -182,6 +222,17 @@ static int load_python(void)
         if (initialize_ex == NULL || save_thread == NULL) {
             snprintf(inner.error, sizeof inner.error, "the Python runtime lacks Py_InitializeEx/PyEval_SaveThread");
             return -1;
+        }
+        if (loaded_here) {
+            const char* (*get_version)(void) = (const char* (*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+            const char* home = python_home(initialized, get_version != NULL ? get_version() : NULL);
+            void (*set_home)(const wchar_t*) = (void (*)(const wchar_t*))dlsym(RTLD_DEFAULT, "Py_SetPythonHome");
+            wchar_t* (*decode)(const char*, size_t*) = (wchar_t* (*)(const char*, size_t*))dlsym(
+                RTLD_DEFAULT, "Py_DecodeLocale");
+            if (home != NULL && set_home != NULL && decode != NULL) {
+                wchar_t* whome = decode(home, NULL); /* kept: Python keeps the pointer */
+                if (whome != NULL) set_home(whome);
+            }
         }
         initialize_ex(0); /* 0: leave the importer's signal handlers alone */
         int status = add_site_dirs();
