@@ -215,13 +215,14 @@ def patch_modes(n: int, structure: Structure) -> list[PiecewiseLegendre]:
             row[i * nc:(i + 1) * nc] = [-(f.deriv(order) if order else f)(at) for f in unit[i]]
             rows.append(row)
     cons = np.array(rows)
-    _, sv, vt = np.linalg.svd(cons)
+    _, _, vt = np.linalg.svd(cons)
     null = vt[len(rows):].T  # (segs*nc, dim)
     # mass and stiffness of the raw basis, segment by segment (Gauss, exact for these polynomials)
     xg, wg = np.polynomial.legendre.leggauss(nc + 2)
     dim = null.shape[1]
     M = np.zeros((dim, dim))
     K = np.zeros((dim, dim))
+    curvatures, weights = [], []  # per segment: raw functions' curvature at the Gauss points, and the weights
     for i, (a, b) in enumerate(dom):
         x = a + (b - a) * 0.5 * (xg + 1.0)
         w = (b - a) * 0.5 * wg
@@ -229,6 +230,8 @@ def patch_modes(n: int, structure: Structure) -> list[PiecewiseLegendre]:
         C = np.array([f.deriv(2)(x) for f in unit[i]]).T @ null[i * nc:(i + 1) * nc]
         M += structure.mass[i] * (V * w[:, None]).T @ V
         K += structure.EI[i] * (C * w[:, None]).T @ C
+        curvatures.append(C)
+        weights.append(w)
     tip = np.array([f(1.0) for f in unit[-1]]) @ null[(segs - 1) * nc:]
     M += structure.tip_mass * np.outer(tip, tip)
     from scipy.linalg import eigh
@@ -239,17 +242,12 @@ def patch_modes(n: int, structure: Structure) -> list[PiecewiseLegendre]:
         # elsewhere), M-orthogonalised against the n - 1 lowest modes: modal truncation augmentation, so the
         # layers' static authority is exact and not approximated by a slowly converging modal sum
         a, b = structure.actuated
-        xs, ws = gauss_segments(list(edges[1:-1]), nc + 2)
-        seg = np.clip(np.searchsorted(edges, xs, side="right") - 1, 0, segs - 1)
-        ei = np.asarray(structure.EI)[seg]
-        curv = np.where((xs > a) & (xs < b), 1.0 / ei, 0.0)
         # least squares for its coefficients in the raw space: its curvature, with w(0) = w'(0) = 0 built in
-        C = np.zeros((len(xs), dim))
-        for i in range(segs):
-            mask = seg == i
-            C[mask] = np.array([f.deriv(2)(xs[mask]) for f in unit[i]]).T @ null[i * nc:(i + 1) * nc]
-        sq = np.sqrt(ws)
-        g, *_ = np.linalg.lstsq(C * sq[:, None], curv * sq, rcond=None)
+        # (the segments are split at the patch edges, so each is wholly on or off the patch)
+        curv = np.concatenate([np.full(len(w), 1.0 / structure.EI[i] if a < 0.5 * (lo + hi) < b else 0.0)
+                               for i, ((lo, hi), w) in enumerate(zip(dom, weights))])
+        sq = np.sqrt(np.concatenate(weights))
+        g, *_ = np.linalg.lstsq(np.vstack(curvatures) * sq[:, None], curv * sq, rcond=None)
         V = vec[:, : n - 1]
         g = g - V @ (V.T @ (M @ g))  # eigh's vectors are M-orthonormal
         vec = np.column_stack([V, g])

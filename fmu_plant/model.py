@@ -42,16 +42,25 @@ class HubState(NamedTuple):
     Omega_dot: float  # hub acceleration (rad/s^2)
 
 
-def _structure(p: PlantParameters, breaks) -> _basis.Structure:
+def _section(p: PlantParameters, xi: np.ndarray, xa: float, xb: float):
+    """Mass per length, EA and EI at the points xi = x / L: the bare pipe with fluid, plus the two layers'
+    mass (and, with piezo_stiffness, their stiffness) strictly inside the patch (xa, xb)."""
+    on_patch = (xi > xa) & (xi < xb) if p.has_piezo else np.zeros(xi.shape, dtype=bool)
+    mu = np.full(xi.shape, p.pipe_mass_per_length + p.fluid_mass_per_length)
+    mu[on_patch] += p.piezo_mass_per_length
+    EA = np.full(xi.shape, p.EA)
+    EI = np.full(xi.shape, p.EI)
+    if p.piezo_stiffness:
+        EA[on_patch] += p.piezo_EA
+        EI[on_patch] += p.piezo_EI
+    return mu, EA, EI
+
+
+def _structure(p: PlantParameters, xa: float, xb: float) -> _basis.Structure:
     """The non-rotating, flow-free stepped cantilever the ``patch`` basis takes its modes from."""
-    edges = sorted({0.0, 1.0, *[b for b in breaks if 0.0 < b < 1.0]})
-    mid = [(a + b) / 2 for a, b in zip(edges[:-1], edges[1:])]
-    xa, xb = (breaks + [0.0, 0.0])[:2] if breaks else (0.0, 0.0)
-    on = [xa < m < xb for m in mid]
-    mu = p.pipe_mass_per_length + p.fluid_mass_per_length
-    EI = tuple(p.EI + (p.piezo_EI if o and p.piezo_stiffness else 0.0) for o in on)
-    mass = tuple(mu + (p.piezo_mass_per_length if o else 0.0) for o in on)
-    return _basis.Structure(tuple(edges), EI, mass, p.m_tip / p.L, (xa, xb) if breaks else None)
+    edges = sorted({0.0, 1.0, *([b for b in (xa, xb) if 0.0 < b < 1.0] if p.has_piezo else [])})
+    mu, _, EI = _section(p, 0.5 * (np.array(edges[:-1]) + np.array(edges[1:])), xa, xb)
+    return _basis.Structure(tuple(edges), tuple(EI), tuple(mu), p.m_tip / p.L, (xa, xb) if p.has_piezo else None)
 
 
 class PipeModel:
@@ -76,7 +85,7 @@ class PipeModel:
         xa = p.piezo_x0 / L
         xb = (p.piezo_x0 + p.piezo_length) / L
         breaks = [xa, xb] if p.has_piezo else []
-        self.basis, funcs = _basis.trial_functions(n, basis, _structure(p, breaks))
+        self.basis, funcs = _basis.trial_functions(n, basis, _structure(p, xa, xb) if basis == "patch" else None)
         self._funcs = funcs
 
         # -- quadrature on [0, L], split at the patch edges so that piecewise data are integrated exactly
@@ -88,15 +97,7 @@ class PipeModel:
         x = L * xi
         w = L * wxi
         self.x_quad, self.w_quad = x, w
-        on_patch = (xi > xa) & (xi < xb) if p.has_piezo else np.zeros_like(xi, dtype=bool)
-
-        mu = np.full_like(x, p.pipe_mass_per_length + p.fluid_mass_per_length)
-        mu[on_patch] += p.piezo_mass_per_length
-        EA = np.full_like(x, p.EA)
-        EI = np.full_like(x, p.EI)
-        if p.piezo_stiffness:
-            EA[on_patch] += p.piezo_EA
-            EI[on_patch] += p.piezo_EI
+        mu, EA, EI = _section(p, xi, xa, xb)
 
         # -- shape-function tables (x-derivatives: d/dx = (1/L) d/dxi)
         P = _basis.evaluate(funcs, xi)  # same functions for s (phi1) and w2 (phi2), seed Eq. 43

@@ -172,6 +172,7 @@ static int load_python(void)
 {
     void* initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     int loaded_here = initialized == NULL;
+    const char* version = NULL; /* Py_GetVersion() of the runtime loaded here */
     if (initialized == NULL) {
         const char* env = getenv("PIPECOSIM_LIBPYTHON");
         const char* from_env = env != NULL && env[0] != '\0' ? env : NULL;
@@ -200,7 +201,7 @@ static int load_python(void)
             return -1;
         }
         const char* (*get_version)(void) = (const char* (*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-        const char* version = get_version != NULL ? get_version() : NULL;
+        version = get_version != NULL ? get_version() : NULL;
         const char* pythonpath = getenv("PIPECOSIM_PYTHONPATH");
         if (!version_matches(version) && (pythonpath == NULL || pythonpath[0] == '\0')) {
             snprintf(inner.error, sizeof inner.error,
@@ -224,8 +225,7 @@ static int load_python(void)
             return -1;
         }
         if (loaded_here) {
-            const char* (*get_version)(void) = (const char* (*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-            const char* home = python_home(initialized, get_version != NULL ? get_version() : NULL);
+            const char* home = python_home(initialized, version);
             void (*set_home)(const wchar_t*) = (void (*)(const wchar_t*))dlsym(RTLD_DEFAULT, "Py_SetPythonHome");
             wchar_t* (*decode)(const char*, size_t*) = (wchar_t* (*)(const char*, size_t*))dlsym(
                 RTLD_DEFAULT, "Py_DecodeLocale");
