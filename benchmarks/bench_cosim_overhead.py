@@ -27,13 +27,13 @@ import numpy as np
 
 from fmu_controller.laws import AdaptiveRobustLaw, nominal_actuator_matrix
 from fmu_plant import PipeModel, PlantParameters
-from harness.build import build_fmus
-from harness.fmi import FMUInstance
-from harness.master import MasterAlgorithm
-from harness.monolithic import run_monolithic
-from harness.recorder import Recorder
-from harness.scenarios import load
-from harness.system import System
+from harness.packaging.build import build_fmus
+from harness.cosim.fmi import FMUInstance
+from harness.cosim.master import MasterAlgorithm
+from harness.studies.monolithic import run_monolithic
+from harness.cosim.recorder import Recorder
+from harness.studies.scenarios import load
+from harness.cosim.system import System
 
 TARGET = 1.25
 ROOT = Path(__file__).resolve().parent.parent

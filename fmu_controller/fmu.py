@@ -14,9 +14,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from fmu_common.ports import Port, indexed
+from fmu_common.slave import GuardedSlave
+from fmu_plant.errors import PlantError
 from fmu_plant.fmi.plant import parameter_ports, plant_parameters
-from fmu_plant.fmi.ports import Port, indexed
-from fmu_plant.fmi.slave import GuardedSlave
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 
@@ -31,6 +32,7 @@ class ControllerSlave(GuardedSlave):
     """Common part: plant-state inputs, voltage outputs, nominal plant parameters, the law's state."""
 
     n_modes: ClassVar[int] = 3
+    expected_errors = (ValueError, PlantError)
     feedthrough: ClassVar[bool] = True
     nominal: ClassVar[tuple[str, ...]] = NOMINAL_PARAMETERS
 

@@ -14,20 +14,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     modes = sub.add_parser("modes", help="eigenvalues of the plant linearised about its spinning equilibrium")
     add_modes_arguments(modes)
-    from .build import add_build_arguments
+    from harness.packaging.build import add_build_arguments
 
     build = sub.add_parser("build", help="build the plant and controller FMUs (FMI 2.0 co-simulation) into dist/")
     add_build_arguments(build)
-    from .run import add_run_arguments
+    from harness.studies.run import add_run_arguments
 
     run = sub.add_parser("run", help="run the seed's scenarios (plant + controller FMUs): CSV, metrics, figures, report")
     add_run_arguments(run)
-    from .check import add_check_arguments
+    from harness.check.checker import add_check_arguments
 
     check = sub.add_parser("check", help="load and exercise FMI 2.0 co-simulation FMUs in child processes: "
                                          "a pass/fail line per check")
     add_check_arguments(check)
-    from .sweep import add_sweep_arguments
+    from harness.sweep.sweep import add_sweep_arguments
 
     sweep = sub.add_parser("sweep", help="parameter study on Dask: grid or Monte Carlo over full co-simulations, "
                                          "or --stability-map from the linearisation")
@@ -43,20 +43,20 @@ def main(argv=None) -> int:
 
         return run_modes(args)
     if args.command == "build":
-        from .build import run_build
+        from harness.packaging.build import run_build
 
         return run_build(args)
     if args.command == "run":
-        from .run import run_command
+        from harness.studies.run import run_command
 
         args.argv = list(sys.argv[1:] if argv is None else argv)
         return run_command(args)
     if args.command == "check":
-        from .check import run_check_command
+        from harness.check.checker import run_check_command
 
         return run_check_command(args)
     if args.command == "sweep":
-        from .sweep import run_sweep_command
+        from harness.sweep.sweep import run_sweep_command
 
         args.argv = list(sys.argv[1:] if argv is None else argv)
         return run_sweep_command(args)

@@ -12,7 +12,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from harness.build import build_fmus
+from harness.packaging.build import build_fmus
 
 MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
 N_MODES = 3

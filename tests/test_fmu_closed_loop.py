@@ -61,7 +61,7 @@ def test_adaptive_robust_control_reduces_the_tip_deflection(runs, omega, U):
 # -- stiff layers along the whole pipe: the layout of docs/control.md, gains from the scenarios file ----------
 def _layers_1m() -> tuple[dict, dict]:
     """Plant/common parameters (without omega and U) and controller gains of the `layers-1m` scenarios."""
-    from harness.scenarios import load
+    from harness.studies.scenarios import load
 
     scenario = load()["layers-1m-w1-u0.5-ar"]
     common = {k: v for k, v in scenario.parameters.items() if k not in ("omega", "U")}

@@ -151,8 +151,8 @@ def test_controller_reset_and_two_instances(fmus):
 
 def test_closed_loop_of_fmus_equals_the_monolithic_runner(fmus):
     """Plant + adaptive-robust FMUs stepped by hand (Gauss-Seidel: plant outputs -> controller -> plant),
-    0.5 s at 1 ms: the same numbers as harness.monolithic, bit for bit."""
-    from harness.monolithic import run_monolithic
+    0.5 s at 1 ms: the same numbers as harness.studies.monolithic, bit for bit."""
+    from harness.studies.monolithic import run_monolithic
 
     params = PlantParameters(U=1.0, omega=2.0, t_spinup=1.0)
     K = nominal_actuator_matrix(params, N_MODES)

@@ -81,7 +81,7 @@ def test_a_batched_set_with_one_bad_value_rejects_that_value_only(fmus):
 
 def test_harness_bound_calls_check_the_status_like_call(fmus):
     from harness.errors import FMUCallError
-    from harness.fmi import FMUInstance
+    from harness.cosim.fmi import FMUInstance
 
     inst = FMUInstance(fmus["RotatingPipe"], "plant")
     inst.setup_experiment(0.0)

@@ -21,7 +21,7 @@ from fmpy import read_model_description
 from fmu_support import PLANT_COMPARED, PurePlant, built_fmus
 
 from fmu_plant import PlantParameters
-from harness.build import build_fmus
+from harness.packaging.build import build_fmus
 
 MARKER_A = 'CODE_MARKER = "pipe-cosim 0.1.0"'
 MARKER_B = 'CODE_MARKER = "pipe-cosim isolation copy B"'
@@ -100,9 +100,9 @@ def fmu_versions(tmp_path_factory):
     main = built_fmus(tmp_path_factory)
     root = Path(__file__).resolve().parent.parent
     src_b = tmp_path_factory.mktemp("source_b")
-    for pkg in ("fmu_plant", "fmu_controller"):
+    for pkg in ("fmu_common", "fmu_plant", "fmu_controller"):
         shutil.copytree(root / pkg, src_b / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    init = src_b / "fmu_plant" / "fmi" / "__init__.py"
+    init = src_b / "fmu_common" / "__init__.py"
     text = init.read_text()
     assert MARKER_A in text
     init.write_text(text.replace(MARKER_A, MARKER_B))

@@ -12,9 +12,9 @@ import pytest
 from fmu_support import built_fmus
 
 from harness.cli import main
-from harness.metrics import KEYS, TWIN_KEYS
-from harness.recorder import read_csv
-from harness.scenarios import load
+from harness.studies.metrics import KEYS, TWIN_KEYS
+from harness.cosim.recorder import read_csv
+from harness.studies.scenarios import load
 
 CASE = "appendix-w1-u0.5-ar"
 TWIN = "appendix-w1-u0.5-passive"

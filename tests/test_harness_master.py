@@ -10,11 +10,11 @@ from fmu_support import built_fmus
 from fmu_controller.laws import AdaptiveRobustLaw, PDLaw, default_gains, nominal_actuator_matrix
 from fmu_plant import PlantParameters
 from harness.errors import HarnessError
-from harness.fmi import FMUInstance
-from harness.master import MasterAlgorithm
-from harness.monolithic import run_monolithic
-from harness.recorder import Recorder
-from harness.system import System
+from harness.cosim.fmi import FMUInstance
+from harness.cosim.master import MasterAlgorithm
+from harness.studies.monolithic import run_monolithic
+from harness.cosim.recorder import Recorder
+from harness.cosim.system import System
 
 STOP = 2.0
 FINE = 2.5e-4  # Newmark step of every run of the convergence study; the reference's communication step too

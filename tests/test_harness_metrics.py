@@ -8,10 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from harness import metrics
+from harness.studies import metrics
 from harness.errors import ConnectionMismatchError, HarnessError, ScenarioError
-from harness.scenarios import parse
-from harness.system import Connection, System
+from harness.studies.scenarios import parse
+from harness.cosim.system import Connection, System
 
 
 def synthetic(static=0.01, osc=1e-3, decay=0.5, f=0.9, stop=20.0, dt=0.01):
@@ -121,8 +121,8 @@ def test_the_harness_talks_to_fmus_only():
     import subprocess
     import sys
 
-    code = ("import sys, harness.fmi, harness.system, harness.master, harness.recorder, harness.scenarios, "
-            "harness.metrics, harness.plots, harness.report, harness.run; "
+    code = ("import sys, harness.cosim.fmi, harness.cosim.system, harness.cosim.master, harness.cosim.recorder, harness.studies.scenarios, "
+            "harness.studies.metrics, harness.studies.plots, harness.studies.report, harness.studies.run; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('fmu_plant', 'fmu_controller')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -9,7 +9,7 @@ from fmu_controller.laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, nominal_ac
 from fmu_plant.integrators import NewmarkIntegrator
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import PlantParameters
-from harness.monolithic import MonolithicError, run_monolithic
+from harness.studies.monolithic import MonolithicError, run_monolithic
 
 SEED_CASE = PlantParameters(piezo_stiffness=False, omega=1.0, U=0.5)  # seed-appendix, omega 1, U 0.5
 

@@ -1,7 +1,7 @@
 """The SSP of the closed loop (``pipe-cosim build`` -> dist/PipeControlSystem.ssp): its content, ``pipe-cosim run
 --system`` against the equivalent scenario, bad SSP files, and OSP libcosim running the same file.
 
-libcosim runs in a subprocess (``python -m harness.libcosim_run``), so a crash inside it cannot take pytest
+libcosim runs in a subprocess (``python -m harness.interop.libcosim_run``), so a crash inside it cannot take pytest
 along. The runs are short (0.2-0.5 s) to keep the suite fast."""
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 from fmu_support import built_fmus
 
-from harness import fmi
-from harness.build import build_system_description
+from harness.cosim import fmi
+from harness.packaging.build import build_system_description
 from harness.cli import main
-from harness.metrics import TWIN_KEYS
-from harness.run import run_scenario, system_scenario
-from harness.scenarios import load
-from harness.ssp import DEFAULT_SCENARIO, NS, load_ssp
+from harness.studies.metrics import TWIN_KEYS
+from harness.studies.run import run_scenario, system_scenario
+from harness.studies.scenarios import load
+from harness.cosim.ssp import DEFAULT_SCENARIO, NS, load_ssp
 
 CASE = "appendix-w1-u0.5-ar"
 
@@ -172,7 +172,7 @@ def test_bad_ssp_files_exit_2_with_a_message(capsys, ssp_file, tmp_path, case, f
 
 # -- OSP libcosim ---------------------------------------------------------------------------------------------
 def _libcosim(ssp_file, stop, every):
-    proc = subprocess.run([sys.executable, "-m", "harness.libcosim_run", str(ssp_file), "--stop", str(stop),
+    proc = subprocess.run([sys.executable, "-m", "harness.interop.libcosim_run", str(ssp_file), "--stop", str(stop),
                            "--every", str(every)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     return {k: np.array(v) for k, v in json.loads(proc.stdout).items()}
@@ -222,6 +222,6 @@ def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file
 def test_libcosim_runner_reports_a_bad_file(tmp_path):
     bad = tmp_path / "bad.ssp"
     bad.write_text("no zip")
-    proc = subprocess.run([sys.executable, "-m", "harness.libcosim_run", str(bad), "--stop", "0.1"],
+    proc = subprocess.run([sys.executable, "-m", "harness.interop.libcosim_run", str(bad), "--stop", "0.1"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and "libcosim cannot load" in proc.stderr and "Traceback" not in proc.stderr

@@ -13,9 +13,9 @@ import pytest
 from fmu_support import built_fmus
 
 from harness.cli import build_parser, main
-from harness.metrics import KEYS, TWIN_KEYS
-from harness.recorder import read_csv
-from harness.sweep import STABILITY_KEYS, TABLE, execute, plan_sweep, read_table
+from harness.studies.metrics import KEYS, TWIN_KEYS
+from harness.cosim.recorder import read_csv
+from harness.sweep.sweep import STABILITY_KEYS, TABLE, execute, plan_sweep, read_table
 
 CASE = "appendix-w1-u0.5-ar"
 STOP = "1"

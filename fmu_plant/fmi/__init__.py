@@ -1,13 +1,5 @@
-"""FMI 2.0 co-simulation adapters (pythonfmu) over the pure plant and control laws.
+"""The plant's FMI 2.0 co-simulation adapter (pythonfmu) over the pure model: ``plant.RotatingPipeSlave``.
 
-- ``ports``: the variable metadata (units, ranges, dependencies) the adapters and ``harness/build.py`` share;
-- ``slave``: ``GuardedSlave``, the pythonfmu base that never raises into pythonfmu, checks every value and
-  keeps the whole state as deep copies;
-- ``plant``: ``RotatingPipeSlave``, the plant FMU;
-- ``state``: the bytes form of a saved FMU state.
-
+It builds on the machinery all our FMUs share (``fmu_common``: ``GuardedSlave``, ``Port``, the FMU state bytes).
 Nothing here is imported by ``fmu_plant`` itself: the physics stays free of FMI.
 """
-
-#: Identifies this copy of the FMU code; every FMU reports it in its String variable ``fmu_code``.
-CODE_MARKER = "pipe-cosim 0.1.0"

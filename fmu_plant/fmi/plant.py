@@ -15,12 +15,14 @@ from typing import ClassVar
 
 import numpy as np
 
+from fmu_common.ports import Enumeration, Port, PortError, indexed
+from fmu_common.slave import MAX_SUBSTEPS, GuardedSlave
+
+from ..errors import PlantError
 from ..hub import hub_motion
 from ..integrators import NewmarkIntegrator
 from ..model import PipeModel
 from ..parameters import PARAMETER_SPECS, PlantParameters
-from .ports import Enumeration, Port, PortError, indexed
-from .slave import MAX_SUBSTEPS, GuardedSlave
 
 #: Parameters that may change between communication steps; the model is rebuilt, the state kept.
 TUNABLE = ("U", "v_max", "damping_beta", "max_internal_step")
@@ -79,6 +81,7 @@ class RotatingPipeSlave(GuardedSlave):
 
     #: Number of trial functions for each of s and w2; fixed per build (the generated entry module sets it).
     n_modes: ClassVar[int] = 3
+    expected_errors = (ValueError, PlantError)  # PlantError: also DivergenceError, reported as fmi2Error
     description = ("Rotating flexible cantilever pipe conveying fluid with a piezoelectric patch "
                    "(Khajehpour & Azadi, LAJSS 12 (2015) 1042-1060)")
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ConnectionMismatchError, HarnessError
-from .fmi import FMUInstance
+from harness.errors import ConnectionMismatchError, HarnessError
+from harness.cosim.fmi import FMUInstance
 
 _TYPE_CLASS = {"Enumeration": "Integer"}  # FMI 2.0 accesses enumerations as Integer
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .plots import FIGURES
+from harness.studies.plots import FIGURES
 
 _COLUMNS = (  # (header, metrics key, scale, format)
     ("lat RMS mm", "lateral_deflection_rms", 1e3, "{:.3f}"),

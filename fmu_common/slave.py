@@ -27,16 +27,14 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fm
 from pythonfmu import Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
-from ..errors import PlantError
-from . import CODE_MARKER
-from . import state as state_codec
-from .ports import Port, PortError
+from fmu_common import CODE_MARKER
+from fmu_common import state as state_codec
+from fmu_common.ports import Port, PortError
 
 #: The package this code was imported from: ``pipecosim_<tag>`` inside an FMU (harness/build.py).
 CODE_PACKAGE = __name__.split(".")[0] if __name__.startswith("pipecosim_") else "project source"
 
 _VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean, "String": String}
-_EXPECTED = (ValueError, PlantError)  # errors with a message for the user (PortError, ParameterError, ...)
 MAX_SUBSTEPS = 1_000_000
 MAX_PLANS = 64  # value-reference lists remembered per direction (an importer uses a handful)
 _UNPLANNED = object()
@@ -73,6 +71,8 @@ class GuardedSlave(Fmi2Slave):
 
     #: Set by the generated entry module of each FMU (harness/build.py): the model description's GUID.
     fmu_guid: ClassVar[str] = ""
+    #: Errors with a message for the user (PortError, ParameterError, ...): reported as fmi2Error, never raised.
+    expected_errors: ClassVar[tuple[type[Exception], ...]] = (ValueError,)
     author = "pipe-cosim developers"
     license = "MIT"
     version = "0.1.0"
@@ -224,7 +224,7 @@ class GuardedSlave(Fmi2Slave):
                     out.append(fallback)
                     continue
                 out.append(convert(self._read(port)))
-            except _EXPECTED as exc:
+            except self.expected_errors as exc:
                 self._error(f"fmi2Get{fmi_type}: {exc}")
                 out.append(fallback)
             except Exception as exc:
@@ -263,7 +263,7 @@ class GuardedSlave(Fmi2Slave):
                 except BaseException:
                     self._values[port.name] = old
                     raise
-            except _EXPECTED as exc:
+            except self.expected_errors as exc:
                 self._error(f"{call}: {exc}")
             except Exception as exc:
                 self._error(self._internal(f"{call} of {port.name if port else vr!r}", exc))
@@ -325,7 +325,7 @@ class GuardedSlave(Fmi2Slave):
     def _guarded(self, call: str, action) -> None:
         try:
             action()
-        except _EXPECTED as exc:
+        except self.expected_errors as exc:
             self._fail(f"{call}: {exc}")
         except Exception as exc:
             self._fail(self._internal(call, exc))
@@ -392,7 +392,7 @@ class GuardedSlave(Fmi2Slave):
                 self.step(t, h)
                 self._time = t + h
                 return True
-        except _EXPECTED as exc:
+        except self.expected_errors as exc:
             self._fail(f"{_step_call(current_time, step_size)}: {exc}")
         except Exception as exc:
             self._fail(self._internal(_step_call(current_time, step_size), exc))
@@ -436,7 +436,7 @@ class GuardedSlave(Fmi2Slave):
             self._mode, self._start_time, self._time = s["mode"], s["start_time"], s["time"]
             self._failed = s["failed"]
             self.restore(s["core"])
-        except _EXPECTED as exc:
+        except self.expected_errors as exc:
             self._fail(f"{call}: {exc}")
         except Exception as exc:
             self._fail(self._internal(call, exc))

@@ -1,6 +1,6 @@
 """``pipe-cosim run``: run scenarios (plant + controller FMUs), write CSV, metrics, figures and the report.
 
-Only FMUs are used here (through harness.fmi); ``harness.build`` is called to build missing FMUs of the
+Only FMUs are used here (through harness.cosim.fmi); ``harness.packaging.build`` is called to build missing FMUs of the
 project into the FMU folder (default dist/).
 """
 from __future__ import annotations
@@ -12,14 +12,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import metrics as metrics_mod
-from .errors import FMUCallError, HarnessError, ScenarioError
-from .fmi import FMUInstance
-from .master import ALGORITHMS, MasterAlgorithm
-from .recorder import Recorder
-from .scenarios import Scenario, load
-from .ssp import load_ssp
-from .system import System
+from harness.studies import metrics as metrics_mod
+from harness.errors import FMUCallError, HarnessError, ScenarioError
+from harness.cosim.fmi import FMUInstance
+from harness.cosim.master import ALGORITHMS, MasterAlgorithm
+from harness.cosim.recorder import Recorder
+from harness.studies.scenarios import Scenario, load
+from harness.cosim.ssp import load_ssp
+from harness.cosim.system import System
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
 
@@ -54,7 +54,7 @@ def fmu_path(ref: str, fmu_dir: Path, build_missing: bool = True) -> Path:
                                 + ", ".join(PROJECT_FMUS) + f" (built into {fmu_dir})")
         if not build_missing:
             raise ScenarioError(f"{path} not found (run pipe-cosim build)")
-        from .build import BuildError, build_fmus
+        from harness.packaging.build import BuildError, build_fmus
 
         print(f"pipe-cosim run: building {path} ...", file=sys.stderr)
         try:
@@ -66,7 +66,7 @@ def fmu_path(ref: str, fmu_dir: Path, build_missing: bool = True) -> Path:
 
 def _rebuild_if_stale(model: str, path: Path) -> None:
     """Rebuild a project FMU older than the project sources it bundles (same n_modes)."""
-    from .build import MODELS, BuildError, build_fmus, default_source_root
+    from harness.packaging.build import MODELS, BuildError, build_fmus, default_source_root
 
     try:
         root = default_source_root()
@@ -96,7 +96,7 @@ def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_
     """One co-simulation; the time series so far is written to out_dir/timeseries.csv whatever happens
     (out_dir None: kept in memory only).
 
-    ``ssp`` (a ``harness.ssp.SSPSystem``) replaces plant + controller by the SSP's components and
+    ``ssp`` (a ``harness.cosim.ssp.SSPSystem``) replaces plant + controller by the SSP's components and
     connections; its component ``ssp.plant`` is recorded.
     """
     from tqdm import tqdm
@@ -156,7 +156,7 @@ def scenario_metrics(result: RunResult, twin: RunResult | None) -> dict | None:
 
 def finish(result: RunResult, twin: RunResult | None, figures: bool = True) -> None:
     """metrics.json and the figures of a finished run (reductions against the twin, if it ran cleanly)."""
-    from .plots import write_figures
+    from harness.studies.plots import write_figures
 
     s = result.scenario
     metrics = scenario_metrics(result, twin)
@@ -193,7 +193,7 @@ def plan_runs(all_scenarios: dict[str, Scenario], names: list[str]) -> list[str]
 
 
 def run_command(args) -> int:
-    from .report import text_table, write_report
+    from harness.studies.report import text_table, write_report
 
     try:
         scenarios = load(args.scenarios)

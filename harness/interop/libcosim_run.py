@@ -1,6 +1,6 @@
 """Run an SSP file in OSP libcosim (through the optional ``libcosimpy`` package) and sample plant outputs.
 
-``python -m harness.libcosim_run dist/PipeControlSystem.ssp --stop 1 --json out.json`` loads the SSP with
+``python -m harness.interop.libcosim_run dist/PipeControlSystem.ssp --stop 1 --json out.json`` loads the SSP with
 libcosim's own SSP loader (``CosimExecution.from_ssp_file``: the step of the SSD's ``osp:FixedStepAlgorithm``,
 the parameter sets of its ``.ssv`` files), steps it with libcosim's fixed-step algorithm and writes
 ``{"time": [...], NAME: [...]}`` for the plant's outputs (default ``tip_lateral``, ``tip_axial``) after every
@@ -77,7 +77,7 @@ def run_libcosim(ssp_path: str, stop_time: float, names=("tip_lateral", "tip_axi
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m harness.libcosim_run",
+    parser = argparse.ArgumentParser(prog="python -m harness.interop.libcosim_run",
                                      description="Run an SSP file in OSP libcosim (libcosimpy) and write plant "
                                                  "outputs as JSON.")
     parser.add_argument("ssp", help="the SSP file (e.g. dist/PipeControlSystem.ssp)")
@@ -89,14 +89,14 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default="-", metavar="FILE", help="output file (default: standard output)")
     args = parser.parse_args(argv)
     if not (math.isfinite(args.stop) and args.stop > 0) or args.every < 1:
-        print("python -m harness.libcosim_run: error: --stop must be a finite number > 0 s and --every an "
+        print("python -m harness.interop.libcosim_run: error: --stop must be a finite number > 0 s and --every an "
               "integer >= 1", file=sys.stderr)
         return 2
     try:
         out = run_libcosim(args.ssp, args.stop, tuple(args.var or ("tip_lateral", "tip_axial")), args.plant,
                            args.every)
     except LibcosimError as exc:
-        print(f"python -m harness.libcosim_run: error: {exc}", file=sys.stderr)
+        print(f"python -m harness.interop.libcosim_run: error: {exc}", file=sys.stderr)
         return 1
     text = json.dumps(out)  # floats as repr: exact
     if args.json == "-":

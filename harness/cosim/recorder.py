@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import HarnessError
+from harness.errors import HarnessError
 
 
 class Recorder:

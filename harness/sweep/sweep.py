@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics as metrics_mod
-from .errors import HarnessError, ScenarioError
-from .run import check_run_options, fmu_path, run_scenario, scenario_metrics, with_run_options
-from .scenarios import Scenario, load
-from .timing import whole_steps
+from harness.studies import metrics as metrics_mod
+from harness.errors import HarnessError, ScenarioError
+from harness.studies.run import check_run_options, fmu_path, run_scenario, scenario_metrics, with_run_options
+from harness.studies.scenarios import Scenario, load
+from harness.cosim.timing import whole_steps
 
 TABLE = "sweep.csv"
 MANIFEST = "sweep.json"
@@ -207,7 +207,7 @@ class _Targets:
     def __init__(self, plant_path: str, controller_path: str):
         from fmpy import read_model_description
 
-        from .fmi import read_variables
+        from harness.cosim.fmi import read_variables
 
         self.md = {}
         self.vars = {}

@@ -25,7 +25,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
                        fmi2Integer, fmi2Real, fmi2True, fmi2ValueReference)
 
-from .errors import FMUCallError, HarnessError
+from harness.errors import FMUCallError, HarnessError
 
 #: FMI type of a variable -> (ctypes element type, raw get function, raw set function)
 _RAW = {"Real": (fmi2Real, "fmi2GetReal", "fmi2SetReal"),

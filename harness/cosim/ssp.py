@@ -7,8 +7,8 @@ the part of SSP 1.0 that OSP libcosim also parses (its ``ssp_parser`` reads elem
 prefixes ``ssd:``, ``ssc:``, ``ssv:`` and ``osp:``): no units, no enumeration types, the fixed step in libcosim's
 ``osp:FixedStepAlgorithm`` annotation of the default experiment.
 
-The reader maps the SSD onto the harness's own objects (``harness.system.Connection``, the ``--set`` pairs of
-``System.resolve_settings``, a ``Scenario`` for step and stop time); ``harness.run`` runs it with the usual
+The reader maps the SSD onto the harness's own objects (``harness.cosim.system.Connection``, the ``--set`` pairs of
+``System.resolve_settings``, a ``Scenario`` for step and stop time); ``harness.studies.run`` runs it with the usual
 ``MasterAlgorithm``. What it does not support (linear or map transformations, connections to the system's own
 connectors, nested systems, a start time other than 0) is rejected with a message naming it.
 """
@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .errors import ScenarioError
-from .fmi import FMUInstance, read_variables
-from .system import Connection, System, connect_by_name
+from harness.errors import ScenarioError
+from harness.cosim.fmi import FMUInstance, read_variables
+from harness.cosim.system import Connection, System, connect_by_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -80,8 +80,8 @@ def _fmt(value) -> str:
 
 def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str = SYSTEM_NAME) -> Path:
     """``out_dir/<name>.ssp`` for the closed loop of ``scenario`` (plant and controller FMUs from fmu_dir)."""
-    from .build import PROJECT_VERSION
-    from .scenarios import load
+    from harness.packaging.build import PROJECT_VERSION
+    from harness.studies.scenarios import load
 
     out_dir = Path(out_dir)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else out_dir
@@ -159,7 +159,7 @@ class SSPSystem:
     path: Path
     description: str = ""
     components: list = field(default_factory=list)  # [(component name, FMU path)], in SSD order
-    connections: list = field(default_factory=list)  # [harness.system.Connection]
+    connections: list = field(default_factory=list)  # [harness.cosim.system.Connection]
     parameters: list = field(default_factory=list)  # [("component.NAME", value)]
     start_time: float = 0.0
     stop_time: float | None = None

@@ -1,7 +1,7 @@
 """``pipe-cosim check FMU...``: load and exercise FMI 2.0 co-simulation FMUs, one pass/fail line per check.
 
 ``fmpy.validation`` reads the model description only; this runs the binary. Each FMU is exercised in a
-fresh child process (``python -m harness.check --child ...``) through ``harness.fmi.FMUInstance`` (FMPy's
+fresh child process (``python -m harness.check.checker --child ...``) through ``harness.cosim.fmi.FMUInstance`` (FMPy's
 ``FMU2Slave``), so a crash of the FMU (segfault, abort) or a hang ends the child, not the checker: the
 parent reports the check that was running as failed with the signal, and starts a new child for the
 checks still to do. The checks only use what the model description declares: inputs, outputs and
@@ -47,7 +47,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import STATUS_NAMES, FMUCallError, HarnessError
+from harness.errors import STATUS_NAMES, FMUCallError, HarnessError
 
 #: (id, label) in the order they run; labels are what the report prints.
 CHECKS = (
@@ -130,7 +130,7 @@ class Exerciser:
     def __init__(self, path: Path, steps: int, step: float | None, rtol: float, settings: dict | None = None):
         from fmpy import read_model_description
 
-        from .fmi import read_variables
+        from harness.cosim.fmi import read_variables
 
         self.path = Path(path)
         self.md = read_model_description(str(self.path))
@@ -165,7 +165,7 @@ class Exerciser:
 
     # -- instances ------------------------------------------------------------------------------------
     def new(self):
-        from .fmi import FMUInstance
+        from harness.cosim.fmi import FMUInstance
 
         self._count += 1
         return FMUInstance(self.path, f"check{self._count}")
@@ -356,7 +356,7 @@ class Exerciser:
     def _wrong_set(self, name: str, value_of, what: str):
         """fmi2Set* of ``name`` while stepping, to ``value_of(inst)``: must be refused."""
         v = self.variables[name]
-        from .fmi import _RAW, fmi2ValueReference
+        from harness.cosim.fmi import _RAW, fmi2ValueReference
 
         ctype, _, setter = _RAW[v.type]
 
@@ -541,11 +541,11 @@ class Exerciser:
 
 
 def child_main(argv) -> int:
-    """``python -m harness.check --child FMU --results FILE ...``: run checks, one JSON line per event."""
+    """``python -m harness.check.checker --child FMU --results FILE ...``: run checks, one JSON line per event."""
     import faulthandler
 
     faulthandler.enable()  # a crash prints the Python stack on stderr; the signal still ends the process
-    p = argparse.ArgumentParser(prog="python -m harness.check")
+    p = argparse.ArgumentParser(prog="python -m harness.check.checker")
     p.add_argument("--child", required=True)
     p.add_argument("--results", required=True)
     p.add_argument("--only", required=True)
@@ -611,7 +611,7 @@ def _tail(path: Path, lines: int = 6) -> str:
 def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None, rtol: float = DEFAULT_RTOL,
                timeout: float = DEFAULT_TIMEOUT, only=CHECK_IDS, settings: dict | None = None) -> list[Result]:
     """Every check on one FMU, in child processes; a child that dies costs the check it was running."""
-    root = str(Path(__file__).resolve().parent.parent)
+    root = str(Path(__file__).resolve().parents[2])  # the directory holding the harness package
     env = dict(os.environ)
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     done: dict[str, Result] = {}
@@ -623,7 +623,7 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
             attempt += 1
             results = Path(tmp) / f"results{attempt}.jsonl"
             stderr = Path(tmp) / f"stderr{attempt}.txt"
-            cmd = [sys.executable, "-m", "harness.check", "--child", str(Path(path).resolve()),
+            cmd = [sys.executable, "-m", "harness.check.checker", "--child", str(Path(path).resolve()),
                    "--results", str(results),
                    "--only", ",".join(todo), "--steps", str(steps), "--rtol", repr(rtol)]
             if step is not None:
@@ -699,7 +699,7 @@ def _settings(texts, paths) -> tuple[dict, list[str]]:
     """--set NAME=VALUE per FMU ({path: {name: value}}), and the problems (unknown names, bad values)."""
     from fmpy import read_model_description
 
-    from .fmi import FMUInstance, read_variables
+    from harness.cosim.fmi import FMUInstance, read_variables
 
     per_fmu = {path: {} for path in paths}
     problems = []

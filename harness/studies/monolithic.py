@@ -22,7 +22,7 @@ from fmu_plant.integrators import NewmarkIntegrator
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import PlantParameters
 
-from .timing import whole_steps
+from harness.cosim.timing import whole_steps
 
 __all__ = ["run_monolithic", "MonolithicError"]
 

@@ -1,0 +1,1 @@
+"""Running our FMUs and systems in other tools' engines (OSP libcosim)."""

@@ -1,0 +1,1 @@
+"""``pipe-cosim sweep``: grids and Monte Carlo samples of full co-simulations on Dask, and stability maps."""
