@@ -1,5 +1,5 @@
 """FMI overhead of the co-simulation: one seed case (20 s at a 1 ms step) co-simulated through the FMPy harness
-and run monolithically (harness/monolithic.py, same integrator, same step, same coupling), in turns in one
+and run monolithically (harness/studies/monolithic.py, same integrator, same step, same coupling), in turns in one
 process; prints the wall times and their ratio (target: co-simulation / monolithic <= 1.25). Then times the
 whole default ``pipe-cosim run`` (all scenarios, figures and report) in a subprocess.
 
@@ -27,13 +27,13 @@ import numpy as np
 
 from fmu_controller.laws import AdaptiveRobustLaw, nominal_actuator_matrix
 from fmu_plant import PipeModel, PlantParameters
-from harness.packaging.build import build_fmus
 from harness.cosim.fmi import FMUInstance
 from harness.cosim.master import MasterAlgorithm
-from harness.studies.monolithic import run_monolithic
 from harness.cosim.recorder import Recorder
-from harness.studies.scenarios import load
 from harness.cosim.system import System
+from harness.packaging.build import build_fmus
+from harness.studies.monolithic import run_monolithic
+from harness.studies.scenarios import load
 
 TARGET = 1.25
 ROOT = Path(__file__).resolve().parent.parent

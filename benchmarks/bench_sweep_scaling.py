@@ -5,7 +5,7 @@ the first seed case, each point the case and its uncontrolled twin) on an embedd
 
     python benchmarks/bench_sweep_scaling.py [--stop 3] [--rounds 1] [--fmu-dir DIR]
 
-The clock runs from the first submission to the last row written (harness.sweep.sweep.execute); starting the cluster
+The clock runs from the first submission to the last row written (harness.sweep.execute.execute); starting the cluster
 is timed separately and not counted. Each worker runs one point before the clock starts (imports, first FMU
 load). With --rounds > 1 the two configurations alternate and the medians are compared.
 
@@ -25,9 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness.packaging.build import build_fmus
 from harness.cli import build_parser
-from harness.sweep.sweep import execute, open_client, plan_sweep, run_point
+from harness.packaging.build import build_fmus
+from harness.sweep.execute import execute, open_client, run_point
+from harness.sweep.plan import plan_sweep
 
 TARGET = 1.7
 POINTS = 8

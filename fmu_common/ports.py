@@ -1,6 +1,6 @@
 """Port (FMI scalar variable) metadata shared by the FMU adapters and the model-description writer.
 
-One ``Port`` per FMI variable: the adapters register and check values with it, ``harness/build.py``
+One ``Port`` per FMI variable: the adapters register and check values with it, ``harness/packaging/build.py``
 writes the model description and the documentation page from the same list, so the two cannot drift.
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 pythonfmu's native layer turns any Python exception into fmi2Fatal and discards the Python object, so
 a later call can crash the importer. Every FMI entry point here therefore catches everything, logs a
 message that names the variable, the value and the accepted range with status fmi2Error, and returns
-normally; the FMU's binary (``harness/native/fmi2_status_shim.c``) turns that log status into the
+normally; the FMU's binary (``harness/packaging/native/fmi2_status_shim.c``) turns that log status into the
 call's fmi2Error. After a failed step or initialisation the instance refuses further steps until
 fmi2Reset or fmi2SetFMUstate; a rejected fmi2Set* leaves the previous value in place.
 
@@ -23,15 +23,15 @@ import copy
 import math
 from typing import Any, ClassVar, Iterable
 
-from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
-from pythonfmu import Integer, Real, String
+from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer,
+                       Real, String)
 from pythonfmu.enums import Fmi2Status
 
 from fmu_common import CODE_MARKER
 from fmu_common import state as state_codec
 from fmu_common.ports import Port, PortError
 
-#: The package this code was imported from: ``pipecosim_<tag>`` inside an FMU (harness/build.py).
+#: The package this code was imported from: ``pipecosim_<tag>`` inside an FMU (harness/packaging/build.py).
 CODE_PACKAGE = __name__.split(".")[0] if __name__.startswith("pipecosim_") else "project source"
 
 _VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Enumeration": Integer, "Boolean": Boolean, "String": String}
@@ -69,7 +69,7 @@ class GuardedSlave(Fmi2Slave):
     ``step``, ``output_value``, ``capture``/``restore`` and optionally ``check_value``/``value_changed``.
     """
 
-    #: Set by the generated entry module of each FMU (harness/build.py): the model description's GUID.
+    #: Set by the generated entry module of each FMU (harness/packaging/build.py): the model description's GUID.
     fmu_guid: ClassVar[str] = ""
     #: Errors with a message for the user (PortError, ParameterError, ...): reported as fmi2Error, never raised.
     expected_errors: ClassVar[tuple[type[Exception], ...]] = (ValueError,)

@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 
-MAGIC = b"pipe-cosim FMU state v1\n"  # same bytes as STATE_MAGIC in harness/native/fmi2_status_shim.c
+MAGIC = b"pipe-cosim FMU state v1\n"  # same bytes as STATE_MAGIC in harness/packaging/native/fmi2_status_shim.c
 FORMAT = 1
 
 

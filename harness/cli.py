@@ -22,12 +22,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run the seed's scenarios (plant + controller FMUs): CSV, metrics, figures, report")
     add_run_arguments(run)
-    from harness.check.checker import add_check_arguments
+    from harness.check.command import add_check_arguments
 
     check = sub.add_parser("check", help="load and exercise FMI 2.0 co-simulation FMUs in child processes: "
                                          "a pass/fail line per check")
     add_check_arguments(check)
-    from harness.sweep.sweep import add_sweep_arguments
+    from harness.sweep.command import add_sweep_arguments
 
     sweep = sub.add_parser("sweep", help="parameter study on Dask: grid or Monte Carlo over full co-simulations, "
                                          "or --stability-map from the linearisation")
@@ -52,11 +52,11 @@ def main(argv=None) -> int:
         args.argv = list(sys.argv[1:] if argv is None else argv)
         return run_command(args)
     if args.command == "check":
-        from harness.check.checker import run_check_command
+        from harness.check.command import run_check_command
 
         return run_check_command(args)
     if args.command == "sweep":
-        from harness.sweep.sweep import run_sweep_command
+        from harness.sweep.command import run_sweep_command
 
         args.argv = list(sys.argv[1:] if argv is None else argv)
         return run_sweep_command(args)

@@ -132,7 +132,7 @@ def test_no_matching_python_is_a_logged_error_not_a_crash(fmus, host, tmp_path, 
 
 def test_override_with_the_same_python_works(fmus, host, tmp_path):
     """PIPECOSIM_LIBPYTHON / PIPECOSIM_PYTHONPATH pointing at this interpreter's runtime are used as given."""
-    from harness.packaging.build import python_runtime
+    from harness.packaging.shim import python_runtime
 
     rt = python_runtime()
     fmu = fmus["RotatingPipe"]

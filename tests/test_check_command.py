@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from fmu_support import MODELS, built_fmus
 
-from harness.check.checker import CHECK_IDS, LABELS
+from harness.check.catalog import CHECK_IDS, LABELS
 from harness.cli import main as cli_main
 
 FAULTY = '''

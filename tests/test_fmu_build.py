@@ -18,8 +18,8 @@ from lxml import etree
 
 from fmu_controller.laws import default_gains
 from fmu_plant.parameters import PARAMETER_SPECS, PlantParameters
-from harness.packaging.build import rewrite_imports
 from harness.cli import main as cli_main
+from harness.packaging.build import rewrite_imports
 
 
 @pytest.fixture(scope="module")

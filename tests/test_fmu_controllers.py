@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmu_support import (N_MODES, PLANT_OUTPUTS_Q, PLANT_OUTPUTS_QD, VA, Instance, built_fmus)
+from fmu_support import N_MODES, PLANT_OUTPUTS_Q, PLANT_OUTPUTS_QD, VA, Instance, built_fmus
 
 from fmu_controller.laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_actuator_matrix
 from fmu_plant import PlantParameters

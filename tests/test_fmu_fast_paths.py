@@ -1,4 +1,4 @@
-"""The batched fmi2GetReal / fmi2SetReal fast paths of the FMUs (fmu_plant/fmi/slave.py) answer exactly as
+"""The batched fmi2GetReal / fmi2SetReal fast paths of the FMUs (fmu_common/slave.py) answer exactly as
 the general per-variable path: same values, same rejections, the outputs of the last completed step."""
 from __future__ import annotations
 
@@ -80,8 +80,8 @@ def test_a_batched_set_with_one_bad_value_rejects_that_value_only(fmus):
 
 
 def test_harness_bound_calls_check_the_status_like_call(fmus):
-    from harness.errors import FMUCallError
     from harness.cosim.fmi import FMUInstance
+    from harness.errors import FMUCallError
 
     inst = FMUInstance(fmus["RotatingPipe"], "plant")
     inst.setup_experiment(0.0)

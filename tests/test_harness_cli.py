@@ -12,8 +12,8 @@ import pytest
 from fmu_support import built_fmus
 
 from harness.cli import main
-from harness.studies.metrics import KEYS, TWIN_KEYS
 from harness.cosim.recorder import read_csv
+from harness.studies.metrics import KEYS, TWIN_KEYS
 from harness.studies.scenarios import load
 
 CASE = "appendix-w1-u0.5-ar"

@@ -1,4 +1,4 @@
-"""The master algorithm against the monolithic reference (harness/monolithic.py): same coupling at the same step
+"""The master algorithm against the monolithic reference (harness/studies/monolithic.py): same coupling at the same step
 (agreement to round-off), and a coupling error that is first order in the communication step (Jacobi), under 1 %
 of the peak tip deflection at 1 ms. Short runs (2 s of the omega = 1 rad/s, U = 0.5 m/s spin-up) keep it fast."""
 from __future__ import annotations
@@ -9,12 +9,12 @@ from fmu_support import built_fmus
 
 from fmu_controller.laws import AdaptiveRobustLaw, PDLaw, default_gains, nominal_actuator_matrix
 from fmu_plant import PlantParameters
-from harness.errors import HarnessError
 from harness.cosim.fmi import FMUInstance
 from harness.cosim.master import MasterAlgorithm
-from harness.studies.monolithic import run_monolithic
 from harness.cosim.recorder import Recorder
 from harness.cosim.system import System
+from harness.errors import HarnessError
+from harness.studies.monolithic import run_monolithic
 
 STOP = 2.0
 FINE = 2.5e-4  # Newmark step of every run of the convergence study; the reference's communication step too

@@ -8,10 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from harness.studies import metrics
-from harness.errors import ConnectionMismatchError, HarnessError, ScenarioError
-from harness.studies.scenarios import parse
 from harness.cosim.system import Connection, System
+from harness.errors import ConnectionMismatchError, HarnessError, ScenarioError
+from harness.studies import metrics
+from harness.studies.scenarios import parse
 
 
 def synthetic(static=0.01, osc=1e-3, decay=0.5, f=0.9, stop=20.0, dt=0.01):

@@ -1,4 +1,4 @@
-"""Monolithic reference runner (harness/monolithic.py): coupling, recording, argument checks, and the
+"""Monolithic reference runner (harness/studies/monolithic.py): coupling, recording, argument checks, and the
 closed loop reducing the lateral tip deflection against the passive twin."""
 from __future__ import annotations
 

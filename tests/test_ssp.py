@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 from fmu_support import built_fmus
 
-from harness.cosim import fmi
-from harness.packaging.build import build_system_description
 from harness.cli import main
+from harness.cosim import fmi
+from harness.cosim.ssp import DEFAULT_SCENARIO, NS, load_ssp
+from harness.packaging.build import build_system_description
 from harness.studies.metrics import TWIN_KEYS
 from harness.studies.run import run_scenario, system_scenario
 from harness.studies.scenarios import load
-from harness.cosim.ssp import DEFAULT_SCENARIO, NS, load_ssp
 
 CASE = "appendix-w1-u0.5-ar"
 

@@ -13,9 +13,11 @@ import pytest
 from fmu_support import built_fmus
 
 from harness.cli import build_parser, main
-from harness.studies.metrics import KEYS, TWIN_KEYS
 from harness.cosim.recorder import read_csv
-from harness.sweep.sweep import STABILITY_KEYS, TABLE, execute, plan_sweep, read_table
+from harness.studies.metrics import KEYS, TWIN_KEYS
+from harness.sweep.execute import execute
+from harness.sweep.plan import STABILITY_KEYS, TABLE, plan_sweep
+from harness.sweep.table import read_table
 
 CASE = "appendix-w1-u0.5-ar"
 STOP = "1"

@@ -23,9 +23,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from harness.errors import HarnessError
-from harness.cosim.timing import whole_steps
 from harness.cosim.system import _TYPE_CLASS, System
+from harness.cosim.timing import whole_steps
+from harness.errors import HarnessError
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "jacobi-delayed")
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from harness.errors import ConnectionMismatchError, HarnessError
 from harness.cosim.fmi import FMUInstance
+from harness.errors import ConnectionMismatchError, HarnessError
 
 _TYPE_CLASS = {"Enumeration": "Integer"}  # FMI 2.0 accesses enumerations as Integer
 

@@ -21,7 +21,6 @@ from fmu_plant.hub import hub_motion
 from fmu_plant.integrators import NewmarkIntegrator
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import PlantParameters
-
 from harness.cosim.timing import whole_steps
 
 __all__ = ["run_monolithic", "MonolithicError"]

@@ -12,14 +12,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.studies import metrics as metrics_mod
-from harness.errors import FMUCallError, HarnessError, ScenarioError
 from harness.cosim.fmi import FMUInstance
 from harness.cosim.master import ALGORITHMS, MasterAlgorithm
 from harness.cosim.recorder import Recorder
-from harness.studies.scenarios import Scenario, load
 from harness.cosim.ssp import load_ssp
 from harness.cosim.system import System
+from harness.errors import FMUCallError, HarnessError, ScenarioError
+from harness.studies import metrics as metrics_mod
+from harness.studies.scenarios import Scenario, load
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
-from harness.errors import ScenarioError
 from harness.cosim.master import ALGORITHMS
+from harness.errors import ScenarioError
 
 SHIPPED = "scenarios.json"
 _DEFAULTS = {"plant": "RotatingPipe", "step": 1e-3, "stop_time": 20.0, "output_interval": 0.01, "master": "jacobi",

@@ -1,4 +1,4 @@
-/* pipe-cosim FMI 2.0 status shim (compiled by `pipe-cosim build`, see harness/build.py).
+/* pipe-cosim FMI 2.0 status shim (compiled by `pipe-cosim build`, see harness/packaging/build.py).
  *
  * pythonfmu's export library turns every Python exception into fmi2Fatal and then discards the Python
  * object, so a later call on the same instance can crash the importer; a Python slave cannot return
@@ -82,7 +82,7 @@ static struct {
 
 static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
 
-/* The Python runtime this FMU was built with (harness/build.py records it), used when the importing process has
+/* The Python runtime this FMU was built with (harness/packaging/build.py records it), used when the importing process has
  * no Python in it. PIPECOSIM_LIBPYTHON (a path or soname) replaces the recorded libpython, PIPECOSIM_PYTHONPATH
  * (directories separated by ':') the recorded site directories that hold numpy and scipy. */
 static const char* recorded_libpython(int i) { return i == 0 ? PIPECOSIM_LIBPYTHON_PATH : PIPECOSIM_LIBPYTHON; }

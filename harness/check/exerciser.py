@@ -1,36 +1,6 @@
-"""``pipe-cosim check FMU...``: load and exercise FMI 2.0 co-simulation FMUs, one pass/fail line per check.
-
-``fmpy.validation`` reads the model description only; this runs the binary. Each FMU is exercised in a
-fresh child process (``python -m harness.check.checker --child ...``) through ``harness.cosim.fmi.FMUInstance`` (FMPy's
-``FMU2Slave``), so a crash of the FMU (segfault, abort) or a hang ends the child, not the checker: the
-parent reports the check that was running as failed with the signal, and starts a new child for the
-checks still to do. The checks only use what the model description declares: inputs, outputs and
-parameters with their start values, the DefaultExperiment and the capability flags; a check needing a
-capability the FMU does not declare is reported as ``n/a (not declared: <flag>)``.
-
-Checks (the ids are the ``--only`` names):
-
-``sequence``   instantiate, setup, initialization (every parameter and input set to its start value or
-               its ``--set`` value; inputs held),
-               N steps, fmi2Reset, the same again, fmi2Terminate, fmi2Reset, the same again, fmi2Terminate,
-               fmi2FreeInstance: every call returns fmi2OK.
-``reset``      the runs after fmi2Reset (from Step Complete and from Terminated) repeat the first run
-               bit for bit.
-``determinism`` a second fresh instance, same inputs: outputs bit-identical at every communication point.
-``wrong-*``    calls that the FMI 2.0 co-simulation state machine (FMI 2.0.x section 4.2.4) or a variable's
-               causality forbids (fmi2Set* of an output), each in a fresh instance: it must return fmi2Error
-               (not fmi2OK, not fmi2Fatal, no crash), and fmi2Reset plus a normal start must work afterwards.
-``state``      fmi2GetFMUstate at t1, steps to t2, fmi2SetFMUstate, the same steps again: bit-identical.
-``serialize``  the state at t1 serialized, deserialized into a fresh instance, stepped to t2: bit-identical
-               to the original instance's continuation.
-``variable-steps`` steps of 0.25 h to 2 h reaching the same end time as the uniform run: every call
-               fmi2OK, outputs finite, and at the common points as close to the uniform run (relative to each
-               output's largest magnitude in it) as uniform runs at 2 h and at h/4 are, plus ``--rtol``.
-``finite``     every Real output finite at every communication point of every run above.
-``exit``       the child process ended normally after the checks (no crash at unload or at exit).
-
-Exit status: 0 every check passed (or n/a), 1 a check failed, 2 bad arguments (a missing file, not an
-FMU, not FMI 2.0 co-simulation, a bad option value, a ``--set`` name no FMU can take).
+"""The child side of ``pipe-cosim check``: ``Exerciser`` runs the checks on one FMU through
+``harness.cosim.fmi.FMUInstance`` and reports one JSON line per event (``python -m harness.check.exerciser --child``).
+One cohesive thing: the checks themselves, one method each.
 """
 from __future__ import annotations
 
@@ -38,90 +8,11 @@ import argparse
 import ctypes
 import json
 import math
-import os
-import signal
-import subprocess
 import sys
-import tempfile
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.errors import STATUS_NAMES, FMUCallError, HarnessError
-
-#: (id, label) in the order they run; labels are what the report prints.
-CHECKS = (
-    ("sequence", "FMI 2.0 call sequence"),
-    ("reset", "fmi2Reset restarts the FMU"),
-    ("determinism", "determinism (two fresh instances)"),
-    ("wrong-dostep-instantiated", "wrong state: fmi2DoStep before initialization"),
-    ("wrong-dostep-initialization", "wrong state: fmi2DoStep in Initialization Mode"),
-    ("wrong-enter-twice", "wrong state: fmi2EnterInitializationMode twice"),
-    ("wrong-exit-without-enter", "wrong state: fmi2ExitInitializationMode without fmi2EnterInitializationMode"),
-    ("wrong-setup-after-init", "wrong state: fmi2SetupExperiment after initialization"),
-    ("wrong-fixed-parameter", "wrong state: fmi2Set* of a fixed parameter after initialization"),
-    ("wrong-set-output", "wrong call: fmi2Set* of an output"),
-    ("wrong-dostep-terminated", "wrong state: fmi2DoStep after fmi2Terminate"),
-    ("wrong-negative-step", "wrong call: fmi2DoStep with a negative step size"),
-    ("state", "fmi2GetFMUstate/fmi2SetFMUstate round trip"),
-    ("serialize", "fmi2SerializeFMUstate/fmi2DeSerializeFMUstate into a fresh instance"),
-    ("variable-steps", "variable communication steps"),
-    ("finite", "finite outputs"),
-)
-LABELS = dict(CHECKS) | {"exit": "clean process exit"}
-CHECK_IDS = tuple(c for c, _ in CHECKS)
-#: Relative steps of the variable-step run (multiples of h, sum 6 per cycle, every partial sum exact in binary).
-VARIABLE_PATTERN = (0.5, 1.5, 0.25, 0.75, 2.0, 1.0)
-DEFAULT_STEPS = 20
-DEFAULT_RTOL = 1e-6
-DEFAULT_TIMEOUT = 300.0
-
-
-class CheckFailed(Exception):
-    """A check's finding (the message says what was expected and what happened)."""
-
-
-class NotApplicable(Exception):
-    """The check does not apply to this FMU (the message says why)."""
-
-
-# ---------------------------------------------------------------------------------------------------
-# the child: exercise one FMU
-@dataclass
-class Run:
-    """Recorded outputs of one run: times and, per communication point, the Real and the other values."""
-    times: list = field(default_factory=list)
-    reals: list = field(default_factory=list)
-    others: list = field(default_factory=list)
-
-    def same_as(self, other: "Run", first: int = 0) -> str | None:
-        """None if bit-identical from point ``first`` on, else where they first differ."""
-        import numpy as np
-
-        a, b = self.reals[first:], other.reals[first:]
-        if len(a) != len(b):
-            return f"{len(a)} against {len(b)} communication points"
-        for k, (x, y, u, v) in enumerate(zip(a, b, self.others[first:], other.others[first:])):
-            x, y = np.asarray(x, float), np.asarray(y, float)
-            if x.tobytes() != y.tobytes() or u != v:
-                return f"differ at t = {self.times[first + k]!r} s (max |difference| {_maxdiff(x, y):.3g})"
-        return None
-
-
-def _maxdiff(x, y) -> float:
-    import numpy as np
-
-    d = np.abs(np.asarray(x, float) - np.asarray(y, float))
-    return float(np.nanmax(d)) if d.size and not np.all(np.isnan(d)) else 0.0
-
-
-def _count(items, noun: str) -> str:
-    return f"{len(items)} {noun}" + ("" if len(items) == 1 else "s")
-
-
-def _status_name(status) -> str:
-    return f"fmi2{STATUS_NAMES[status]}" if isinstance(status, int) and 0 <= status < len(STATUS_NAMES) else \
-        f"status {status}"
+from harness.check.catalog import VARIABLE_PATTERN, CheckFailed, NotApplicable, Run, count_text, status_name
+from harness.errors import FMUCallError, HarnessError
 
 
 class Exerciser:
@@ -271,8 +162,8 @@ class Exerciser:
         self.terminate(inst)
         self.free(inst)
         return (f"instantiate, setup, initialization, {self.n} steps of {self.h!r} s, reset, again, terminate, "
-                f"reset, again, terminate, free: every call fmi2OK ({_count(self.parameters, 'parameter')} and "
-                f"{_count(self.inputs, 'input')} set to their start values"
+                f"reset, again, terminate, free: every call fmi2OK ({count_text(self.parameters, 'parameter')} and "
+                f"{count_text(self.inputs, 'input')} set to their start values"
                 + (f" or, {len(self.settings)} of them, to the --set values" if self.settings else "")
                 + f", {len(run1.reals[0]) + len(run1.others[0])} outputs read at every point)")
 
@@ -319,7 +210,7 @@ class Exerciser:
                               "after fmi2Fatal the instance cannot even be reset)")
         if status != 3:
             self.free(inst)
-            raise CheckFailed(f"{call} returned {_status_name(status)}; expected fmi2Error")
+            raise CheckFailed(f"{call} returned {status_name(status)}; expected fmi2Error")
         inst.take_messages()
         try:
             self.reset(inst)
@@ -541,11 +432,11 @@ class Exerciser:
 
 
 def child_main(argv) -> int:
-    """``python -m harness.check.checker --child FMU --results FILE ...``: run checks, one JSON line per event."""
+    """``python -m harness.check.exerciser --child FMU --results FILE ...``: run checks, one JSON line per event."""
     import faulthandler
 
     faulthandler.enable()  # a crash prints the Python stack on stderr; the signal still ends the process
-    p = argparse.ArgumentParser(prog="python -m harness.check.checker")
+    p = argparse.ArgumentParser(prog="python -m harness.check.exerciser")
     p.add_argument("--child", required=True)
     p.add_argument("--results", required=True)
     p.add_argument("--only", required=True)
@@ -573,223 +464,6 @@ def child_main(argv) -> int:
             except Exception as exc:  # an FMPy/ctypes failure: still a failed check of this FMU
                 emit(id=cid, event="result", status="fail", detail=f"{type(exc).__name__}: {exc}")
     return 0
-
-
-# ---------------------------------------------------------------------------------------------------
-# the parent
-@dataclass
-class Result:
-    id: str
-    status: str  # pass, fail, n/a
-    detail: str
-
-
-def _signal_text(returncode: int) -> str:
-    if returncode < 0:
-        try:
-            sig = signal.Signals(-returncode)
-            return f"signal {sig.name} ({signal.strsignal(sig) or sig.name})"
-        except ValueError:
-            return f"signal {-returncode}"
-    return f"exit status {returncode}"
-
-
-def _tail(path: Path, lines: int = 6) -> str:
-    """What the dead child printed last; for a crash, faulthandler's message and the innermost frames."""
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
-    except OSError:
-        return ""
-    fatal = [k for k, line in enumerate(text) if line.startswith("Fatal Python error")]
-    if fatal:
-        k = fatal[-1]
-        frames = [line.strip() for line in text[k + 1:] if line.strip().startswith("File ")]
-        return "\n".join([text[k], "most recent call first:"] + frames[:lines - 2])
-    return "\n".join(text[-lines:])
-
-
-def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None, rtol: float = DEFAULT_RTOL,
-               timeout: float = DEFAULT_TIMEOUT, only=CHECK_IDS, settings: dict | None = None) -> list[Result]:
-    """Every check on one FMU, in child processes; a child that dies costs the check it was running."""
-    root = str(Path(__file__).resolve().parents[2])  # the directory holding the harness package
-    env = dict(os.environ)
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    done: dict[str, Result] = {}
-    todo = list(only)
-    exit_result = Result("exit", "pass", "the child process ended normally after its checks")
-    with tempfile.TemporaryDirectory(prefix="pipe-cosim-check-") as tmp:
-        attempt = 0
-        while todo:
-            attempt += 1
-            results = Path(tmp) / f"results{attempt}.jsonl"
-            stderr = Path(tmp) / f"stderr{attempt}.txt"
-            cmd = [sys.executable, "-m", "harness.check.checker", "--child", str(Path(path).resolve()),
-                   "--results", str(results),
-                   "--only", ",".join(todo), "--steps", str(steps), "--rtol", repr(rtol)]
-            if step is not None:
-                cmd += ["--step", repr(step)]
-            if settings:
-                cmd += ["--settings", json.dumps(settings)]
-            with open(stderr, "wb") as err:
-                proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=err, stderr=err, env=env,
-                                        cwd=tmp)
-                try:
-                    returncode = proc.wait(timeout=timeout)
-                    timed_out = False
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    returncode = proc.wait()
-                    timed_out = True
-            running = None
-            if results.is_file():
-                for line in results.read_text(encoding="utf-8").splitlines():
-                    try:
-                        event = json.loads(line)
-                    except ValueError:  # the child died while writing this line
-                        continue
-                    if event["event"] == "start":
-                        running = event["id"]
-                    else:
-                        done[event["id"]] = Result(event["id"], event["status"], event["detail"])
-                        running = None
-            todo = [c for c in todo if c not in done]
-            if returncode == 0 and not timed_out and not todo:
-                break
-            if returncode == 0 and not timed_out and todo:
-                running = running or todo[0]
-            tail = _tail(stderr)
-            if timed_out:
-                why = f"no answer within {timeout:g} s (--timeout); the FMU process was killed"
-            else:
-                why = f"the FMU process died with {_signal_text(returncode)}"
-            if running is None:
-                if todo:  # died before starting a check (loading the model description, importing)
-                    running = todo[0]
-                else:  # every check reported; the process died at unload or exit
-                    exit_result = Result("exit", "fail", f"{why} after the checks (at unload or exit)"
-                                         + (f"\n{tail}" if tail else ""))
-                    break
-            done[running] = Result(running, "fail", f"{why} during this check" + (f"\n{tail}" if tail else ""))
-            todo = [c for c in todo if c not in done]
-    return [done[c] for c in only] + [exit_result]
-
-
-def _fmu_problem(path: Path) -> str | None:
-    """Why ``path`` cannot be checked (bad argument), or None."""
-    import zipfile
-
-    if not path.is_file():
-        return f"{path}: file not found"
-    if not zipfile.is_zipfile(path):
-        return f"{path}: not an FMU (not a ZIP archive); accepted: an FMI 2.0 co-simulation .fmu"
-    from fmpy import read_model_description
-
-    try:
-        md = read_model_description(str(path))
-    except Exception as exc:
-        return f"{path}: not an FMU (no readable modelDescription.xml: {exc})"
-    if md.fmiVersion != "2.0":
-        return f"{path}: FMI version {md.fmiVersion}; accepted: FMI 2.0 co-simulation FMUs"
-    if md.coSimulation is None:
-        return f"{path}: not a co-simulation FMU (model exchange only); accepted: FMI 2.0 co-simulation FMUs"
-    return None
-
-
-def _settings(texts, paths) -> tuple[dict, list[str]]:
-    """--set NAME=VALUE per FMU ({path: {name: value}}), and the problems (unknown names, bad values)."""
-    from fmpy import read_model_description
-
-    from harness.cosim.fmi import FMUInstance, read_variables
-
-    per_fmu = {path: {} for path in paths}
-    problems = []
-    variables = {path: read_variables(read_model_description(str(path))) for path in paths}
-    for text in texts:
-        name, sep, value = (x.strip() for x in text.partition("="))
-        if not sep or not name or not value:
-            problems.append(f"--set {text!r} is not accepted; accepted: NAME=VALUE")
-            continue
-        having = [path for path in paths if name in variables[path]
-                  and variables[path][name].causality in ("input", "parameter")
-                  and variables[path][name].variability != "constant"]
-        if not having:
-            problems.append(f"--set {name}: no FMU given has an input or a parameter {name!r}; accepted: the name "
-                            "of an input or a fixed or tunable parameter of at least one FMU")
-        for path in having:
-            converter = FMUInstance.__new__(FMUInstance)  # convert() reads only the variables and the name
-            converter.variables, converter.name = variables[path], path.name
-            try:
-                per_fmu[path][name] = converter.convert(name, value)
-            except HarnessError as exc:
-                problems.append(f"--set {name}: {exc}")
-    return per_fmu, problems
-
-
-def add_check_arguments(parser) -> None:
-    parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 co-simulation FMUs to check")
-    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, metavar="N",
-                        help=f"communication steps per run (2..100000, default {DEFAULT_STEPS})")
-    parser.add_argument("--step", type=float, default=None, metavar="H",
-                        help="communication step in s (default: the FMU's DefaultExperiment stepSize, else "
-                             "(stopTime - startTime)/N, else 0.001)")
-    parser.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="R",
-                        help="variable-step check: accepted deviation from the uniform run beyond that of uniform "
-                             "runs at 2 h and h/4, relative to each output's largest magnitude "
-                             f"(default {DEFAULT_RTOL:g})")
-    parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, metavar="S",
-                        help=f"seconds a child process may take before it is killed (default {DEFAULT_TIMEOUT:g})")
-    parser.add_argument("--set", action="append", metavar="NAME=VALUE",
-                        help="set this input or parameter instead of its start value in every FMU that has it "
-                             "(inputs are held); repeatable")
-    parser.add_argument("--only", action="append", choices=CHECK_IDS, metavar="CHECK",
-                        help="run only this check (repeatable): " + ", ".join(CHECK_IDS))
-
-
-def run_check_command(args) -> int:
-    """The ``check`` sub-command."""
-    problems = []
-    if not 2 <= args.steps <= 100_000:
-        problems.append(f"--steps {args.steps} is not accepted; accepted: an integer in [2, 100000]")
-    for flag, value in (("--step", args.step), ("--timeout", args.timeout), ("--rtol", args.rtol)):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            problems.append(f"{flag} {value!r} is not accepted; accepted: a finite number > 0")
-    paths = [Path(p) for p in args.fmus]
-    problems += [p for p in (_fmu_problem(path) for path in paths) if p]
-    settings = {}
-    if not problems:
-        settings, more = _settings(args.set or [], paths)
-        problems += more
-    if problems:
-        for p in problems:
-            print(f"pipe-cosim check: error: {p}", file=sys.stderr)
-        return 2
-    only = tuple(c for c in CHECK_IDS if c in (args.only or CHECK_IDS))
-    totals = {"pass": 0, "fail": 0, "n/a": 0}
-    for path in paths:
-        from fmpy import read_model_description
-
-        md = read_model_description(str(path))
-        print(f"{path}: {md.modelName} (FMI {md.fmiVersion} co-simulation, generated by "
-              f"{md.generationTool or 'an unnamed tool'})", flush=True)
-        wall = time.perf_counter()
-        results = run_checks(path, args.steps, args.step, args.rtol, args.timeout, only, settings[path])
-        counts = {"pass": 0, "fail": 0, "n/a": 0}
-        for r in results:
-            counts[r.status] += 1
-            head, *rest = r.detail.splitlines() or [""]
-            if r.status == "n/a":
-                print(f"  n/a   {LABELS[r.id]} ({head})")
-            else:
-                print(f"  {'PASS' if r.status == 'pass' else 'FAIL'}  {LABELS[r.id]}: {head}")
-            for line in rest:
-                print(f"          {line}")
-        print(f"  {path.name}: {counts['pass']} passed, {counts['fail']} failed, {counts['n/a']} n/a "
-              f"({time.perf_counter() - wall:.1f} s)", flush=True)
-        for k in totals:
-            totals[k] += counts[k]
-    print(f"pipe-cosim check: {len(paths)} FMU(s): {totals['pass']} passed, {totals['fail']} failed, "
-          f"{totals['n/a']} n/a")
-    return 1 if totals["fail"] else 0
 
 
 if __name__ == "__main__":
