@@ -37,8 +37,13 @@ from numpy.polynomial import Legendre, Polynomial
 BASES = ("seed", "modal", "clamped", "patch", "auto")
 #: polynomial degree per segment of the ``patch`` basis above n (the space the modes are computed in)
 PATCH_EXTRA_DEGREE = 8
-#: ``auto`` uses the seed's polynomials up to this many modes and the modal basis above.
-AUTO_SEED_MAX_MODES = 4
+#: What ``auto`` (the default everywhere: ``PipeModel``, ``pipe-cosim modes``, the monolithic runner and the
+#: FMUs) resolves to: the ``patch`` basis, in every configuration. It converges in each of them (with stiff
+#: layers, without layer stiffness, without a patch, layers over the whole length; docs/model.md section 7
+#: and tests/test_basis_convergence.py), while the seed's Eq. (43) at n = 3 is 14 % stiff in the first
+#: frequency and 3.3 times in the second when the layers have stiffness. One answer for every
+#: configuration also keeps the FMU's coordinates (and so the controller gains) a build-time constant.
+AUTO_BASIS = "patch"
 
 _DOMAIN = [0.0, 1.0]
 
@@ -111,6 +116,13 @@ def _gram(funcs: list[Legendre], order: int) -> np.ndarray:
     return (vals * w) @ vals.T
 
 
+def resolve_basis(basis: str) -> str:
+    """The basis name ``basis`` stands for (``auto`` -> ``AUTO_BASIS``); rejects unknown names."""
+    if basis not in BASES:
+        raise ValueError(f"basis {basis!r} is not accepted; accepted: one of {', '.join(BASES)}")
+    return AUTO_BASIS if basis == "auto" else basis
+
+
 def trial_functions(n: int, basis: str = "auto", structure: "Structure | None" = None) -> tuple[str, list]:
     """Return (resolved basis name, functions) for n modes.
 
@@ -118,10 +130,7 @@ def trial_functions(n: int, basis: str = "auto", structure: "Structure | None" =
     them support ``f(xi)``, ``f.deriv(m)``, ``f * g`` and ``f.integ(lbnd=0.0)``. ``structure`` (required
     for ``patch``) gives the stepped section the patch modes are computed for.
     """
-    if basis not in BASES:
-        raise ValueError(f"basis {basis!r} is not accepted; accepted: one of {', '.join(BASES)}")
-    if basis == "auto":
-        basis = "seed" if n <= AUTO_SEED_MAX_MODES else "modal"
+    basis = resolve_basis(basis)
     if basis == "patch":
         if structure is None:
             raise ValueError("the patch basis needs the structure (EI, mass per length, patch edges, tip mass)")

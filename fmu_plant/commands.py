@@ -17,8 +17,8 @@ def add_modes_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--modes", type=int, default=3, metavar="N",
                         help="number of trial functions n for each of s and w2 (1..20, default 3)")
     parser.add_argument("--basis", default="auto", choices=("auto", "seed", "modal", "clamped", "patch"),
-                        help="trial-function basis (auto: seed Eq. 43 up to 4 modes, modal above; "
-                             "clamped: admissible polynomials, best with tip loads; patch: the structure's own "
+                        help="trial-function basis (auto, the default: patch, converged in every configuration; "
+                             "seed: Eq. 43 as printed; modal: the same span, well conditioned; clamped: admissible polynomials, best with tip loads; patch: the structure's own "
                              "modes with kinks at the patch edges, best with stiff piezo layers)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="set a plant parameter (repeatable), e.g. --set U=1 --set omega=2")

@@ -85,7 +85,8 @@ class PipeModel:
         xa = p.piezo_x0 / L
         xb = (p.piezo_x0 + p.piezo_length) / L
         breaks = [xa, xb] if p.has_piezo else []
-        self.basis, funcs = _basis.trial_functions(n, basis, _structure(p, xa, xb) if basis == "patch" else None)
+        structure = _structure(p, xa, xb) if _basis.resolve_basis(basis) == "patch" else None
+        self.basis, funcs = _basis.trial_functions(n, basis, structure)
         self._funcs = funcs
 
         # -- quadrature on [0, L], split at the patch edges so that piecewise data are integrated exactly

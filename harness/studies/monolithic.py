@@ -37,18 +37,20 @@ def _count(name, value, step):
 
 def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, stop_time: float = 20.0,
                    step: float = 1e-3, max_internal_step: float = 1e-3, output_interval: float | None = None,
-                   q0=None, qd0=None, model: PipeModel | None = None, **integrator_options) -> dict:
+                   q0=None, qd0=None, model: PipeModel | None = None, basis: str = "auto",
+                   **integrator_options) -> dict:
     """Run plant + law from t = 0 to ``stop_time`` with communication step ``step``; return time series.
 
     ``law`` is a ``fmu_controller.laws.ControlLaw``; it is reset to t = 0 first. ``model`` may pass a
-    prebuilt ``PipeModel`` (then ``plant_params`` and ``n_modes`` are ignored). Recording every
+    prebuilt ``PipeModel`` (then ``plant_params``, ``n_modes`` and ``basis`` are ignored; ``basis``: the
+    trial functions, default ``auto``, the converged patch basis, as in the FMUs). Recording every
     ``output_interval`` (default: every step; a whole multiple of ``step``), t = 0 included.
 
     Returns a dict of numpy arrays: ``time``, ``tip_lateral``, ``tip_axial``, ``q`` (K, 2n), ``qd``,
     ``v_a`` (K, N), ``v_s`` (K, N), ``Omega``, ``Omega_dot``, ``theta``; plus ``wall_time`` (s, float).
     """
     if model is None:
-        model = PipeModel(plant_params if plant_params is not None else PlantParameters(), n_modes)
+        model = PipeModel(plant_params if plant_params is not None else PlantParameters(), n_modes, basis)
     if not (isinstance(step, (int, float, np.floating)) and math.isfinite(step) and step > 0):
         raise MonolithicError(f"step = {step!r} is not accepted; accepted: a finite number > 0 s")
     if not (isinstance(max_internal_step, (int, float, np.floating)) and math.isfinite(max_internal_step)

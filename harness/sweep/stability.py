@@ -26,6 +26,8 @@ def stability_map(plan: SweepPlan, out: Path, progress: bool = True) -> Path:
     targets = Targets(plan.paths[plan.scenario.plant], plan.paths[plan.scenario.controller])
     n_var = targets.vars["plant"].get("n_modes")
     n = int(float(n_var.start)) if n_var is not None else 3
+    basis_var = targets.vars["plant"].get("basis")  # the plant FMU's trial functions (a build constant)
+    basis = str(basis_var.start) if basis_var is not None else "auto"
     base = plan.scenario.settings() + list(plan.settings)
     cols = [a.name for a in plan.axes]
     columns = ["point_id"] + cols + list(STABILITY_KEYS) + list(STATUS_COLUMNS)
@@ -35,7 +37,7 @@ def stability_map(plan: SweepPlan, out: Path, progress: bool = True) -> Path:
         row = {"point_id": p.id, **dict(p.values), "status": "ok", "error": ""}
         try:
             params = targets.plant_parameters(base + list(p.settings))
-            r = modal_analysis(PipeModel(params, n))
+            r = modal_analysis(PipeModel(params, n, basis))
             k = int(np.argmax(r.eigenvalues.real))
             scale = max(1.0, float(np.max(np.abs(r.eigenvalues))))
             row.update(max_real_part=float(r.eigenvalues.real[k]), stable=r.stable,
