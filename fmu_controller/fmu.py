@@ -32,6 +32,9 @@ class ControllerSlave(GuardedSlave):
     """Common part: plant-state inputs, voltage outputs, nominal plant parameters, the law's state."""
 
     n_modes: ClassVar[int] = 3
+    #: The basis of the plant coordinates the gains and the nominal K_pea are for (resolved, never ``auto``);
+    #: fixed per build like n_modes. Controllers that carry gains publish both as constants.
+    basis: ClassVar[str] = "patch"
     expected_errors = (ValueError, PlantError)
     feedthrough: ClassVar[bool] = True
     nominal: ClassVar[tuple[str, ...]] = NOMINAL_PARAMETERS
@@ -77,6 +80,16 @@ class ControllerSlave(GuardedSlave):
                 if p.group == "Nominal plant parameters":
                     p.description = f"Nominal plant: {p.description}"
         ports += self.gain_ports()
+        if self.nominal:  # a full-state controller with gains: say which coordinates they are for
+            ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
+                              group="Gains", description=(
+                                  f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
+                                  f"nominal actuator matrix are for: {self.basis!r}; the plant's constant basis "
+                                  "must be the same (the harness checks it before time zero)")))
+            ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=self.n_modes,
+                              group="Gains", description=(
+                                  f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
+                                  "the plant's constant n_modes must be the same")))
         return ports
 
     def gain_ports(self) -> list[Port]:
@@ -106,7 +119,7 @@ class ControllerSlave(GuardedSlave):
 
     def _actuator_matrix(self):
         params = plant_parameters(self._values, self.nominal)
-        return nominal_actuator_matrix(params, self.n_modes), params.v_max
+        return nominal_actuator_matrix(params, self.n_modes, self.basis), params.v_max
 
     def _inputs(self):
         x = self._in
@@ -191,7 +204,7 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
                    "of DESIGN.md section 3 (filtered error, adaptation sign, pseudo-inverse, saturation at v_max)")
 
     def gain_ports(self):
-        g = default_gains(self.n_modes)["adaptive_robust"]
+        g = default_gains(self.n_modes, self.basis)["adaptive_robust"]
         m = 2 * self.n_modes
         c = self.coordinate
         ports = self._vector("K_D", g["K_D"], "N.s/m", lambda k: (
@@ -235,7 +248,7 @@ class PDControllerSlave(ControllerSlave):
                    "saturated at v_max")
 
     def gain_ports(self):
-        g = default_gains(self.n_modes)["pd"]
+        g = default_gains(self.n_modes, self.basis)["pd"]
         c = self.coordinate
         ports = self._vector("kp", g["kp"], "N/m", lambda k: f"Proportional gain on coordinate {c(k)}",
                              tunable=True, low_open=False)

@@ -28,7 +28,8 @@ Adaptive-robust law (seed Eqs. 20-29, corrected as in DESIGN.md section 3)::
 Internal states are integrated exactly for inputs held constant over a step (zero-order hold, as in a
 co-simulation step): eps analytically from the reset time, mu_hat by the exact integral of a constant
 rate. Gains K_D, Lambda are scalars or per-coordinate vectors (diagonal matrices), gamma a scalar or a
-3-vector (diagonal). The defaults come from ``fmu_controller/data/gains.json`` (``default_gains``).
+3-vector (diagonal). The defaults come from ``fmu_controller/data/gains.json`` (``default_gains``), one set per basis and n:
+gains act on the coordinates of one trial-function basis.
 """
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ GAINS_FILE = Path(__file__).with_name("data") / "gains.json"
 
 __all__ = [
     "ControlLawError", "ControlLaw", "PassiveLaw", "PDLaw", "AdaptiveRobustLaw",
-    "nominal_actuator_matrix", "default_gains", "GAINS_FILE",
+    "nominal_actuator_matrix", "default_gains", "gain_sets", "GAINS_FILE",
 ]
 
 
@@ -212,14 +213,14 @@ class _PinvLaw(ControlLaw):
 class PDLaw(_PinvLaw):
     """v_a = sat(pinv(K_pea) (kp q + kd qd)): generalised force -P (kp q + kd qd), restoring and dissipative.
 
-    kp (N/m), kd (N s/m): scalars or per-coordinate vectors (length 2n), >= 0.
+    kp (N/m), kd (N s/m): scalars or per-coordinate vectors (length 2n), >= 0; defaults for ``basis``.
     """
 
-    def __init__(self, K_pea, v_max=200.0, kp=None, kd=None):
+    def __init__(self, K_pea, v_max=200.0, kp=None, kd=None, basis="auto"):
         super().__init__(K_pea, v_max)
         n = self.ndof // 2
-        if kp is None or kd is None:
-            d = default_gains(n)["pd"]
+        if kp is None or kd is None:  # defaults for the coordinates of ``basis`` (K_pea must be in it too)
+            d = default_gains(n, basis)["pd"]
             kp = d["kp"] if kp is None else kp
             kd = d["kd"] if kd is None else kd
         self.kp = _diag_gain("kp", kp, self.ndof, allow_zero=True)
@@ -242,16 +243,17 @@ class AdaptiveRobustLaw(_PinvLaw):
       epsilon0   > 0: initial boundary-layer width eps(t0) of the robust term
       K_epsilon  (1/s) >= 0: eps decays as epsilon0 exp(-K_epsilon (t - t0)) (0: constant eps)
       mu0        3-vector >= 0: initial bound estimates mu_hat(t0) = [delta0, delta1, delta2]
+      basis      the basis whose default gains fill the arguments not given (K_pea must be in the same basis)
     State: t, t0, mu_hat (3,), eps.
     """
 
     def __init__(self, K_pea, v_max=200.0, K_D=None, Lambda=None, gamma=None, epsilon0=None,
-                 K_epsilon=None, mu0=None):
+                 K_epsilon=None, mu0=None, basis="auto"):
         super().__init__(K_pea, v_max)
         m = self.ndof
         given = dict(K_D=K_D, Lambda=Lambda, gamma=gamma, epsilon0=epsilon0, K_epsilon=K_epsilon, mu0=mu0)
         if any(v is None for v in given.values()):
-            d = default_gains(m // 2)["adaptive_robust"]
+            d = default_gains(m // 2, basis)["adaptive_robust"]  # K_pea must be in ``basis`` too
             given = {k: (d[k] if v is None else v) for k, v in given.items()}
         self.K_D = _diag_gain("K_D", given["K_D"], m)
         self.Lambda = _diag_gain("Lambda", given["Lambda"], m)
@@ -311,31 +313,11 @@ class AdaptiveRobustLaw(_PinvLaw):
 
 
 # ---------------------------------------------------------------------------------------------------
-def nominal_actuator_matrix(params, n_modes: int = 3) -> np.ndarray:
-    """K_pea (2n, N) of the controller's own nominal plant, ``PipeModel(params, n_modes).K_pea``."""
+def nominal_actuator_matrix(params, n_modes: int = 3, basis: str = "auto") -> np.ndarray:
+    """K_pea (2n, N) of the controller's own nominal plant, ``PipeModel(params, n_modes, basis).K_pea``."""
     from fmu_plant.model import PipeModel  # the only plant import: the nominal model's actuator matrix
 
-    return PipeModel(params, n_modes).K_pea.copy()
-
-
-#: Same numbers as fmu_controller/data/gains.json (a test keeps them equal); used when the file is
-#: not shipped next to this module (e.g. inside an FMU that bundles only the .py files).
-_BUILTIN_GAINS = {
-    "n_modes": 3,
-    "basis": "seed",
-    "adaptive_robust": {
-        "K_D": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
-        "Lambda": {"axial": 0.00021, "lateral": [3.365817, 0.62882, 2.556015]},
-        "gamma": [2.0e-4, 6.0e-5, 2.0e-5],
-        "epsilon0": 0.5,
-        "K_epsilon": 0.05,
-        "mu0": [0.005, 0.0, 0.0],
-    },
-    "pd": {
-        "kp": {"axial": 4.1622e-07, "lateral": [14.939744, 1.092969, 2.890293]},
-        "kd": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
-    },
-}
+    return PipeModel(params, n_modes, basis).K_pea.copy()
 
 
 def _expand(value, n):
@@ -353,25 +335,38 @@ def _expand(value, n):
     return np.array(value, dtype=float) if isinstance(value, list) else value
 
 
-def default_gains(n_modes: int = 3, raw: bool = False) -> dict:
-    """The tuned gains of ``fmu_controller/data/gains.json`` (one set for the seed's four cases, both
-    plant configurations).
+def gain_sets() -> list[tuple[str, int]]:
+    """(basis, n_modes) of every tuned set in ``fmu_controller/data/gains.json``."""
+    return [(g["basis"], int(g["n_modes"])) for g in json.loads(GAINS_FILE.read_text())["sets"]]
+
+
+def default_gains(n_modes: int = 3, basis: str = "auto", raw: bool = False) -> dict:
+    """The tuned gains of ``fmu_controller/data/gains.json`` for the coordinates of (basis, n_modes).
 
     Returns ``{"adaptive_robust": {K_D, Lambda, gamma, epsilon0, K_epsilon, mu0}, "pd": {kp, kd}}``
-    with the per-coordinate gains as 2n-vectors ``[axial (q1), lateral (q2)]``; ``raw=True`` returns
-    the file's content as is. The gains act on the generalised coordinates of the seed basis (Eq. 43)
-    and were tuned for n = 3 (the paper's and the build's default); other n need their own gains.
+    with the per-coordinate gains as 2n-vectors ``[axial (q1), lateral (q2)]``; ``raw=True`` returns the
+    file's set as is. ``basis`` is resolved as the plant resolves it (``auto`` is the patch basis). The
+    gains act on the generalised coordinates of that basis, so another basis or n needs its own set:
+    ``python tools/tune_gains.py --basis NAME --modes N --write`` tunes and adds one.
     """
+    from fmu_plant.basis import resolve_basis  # names only; no model is built here
+
     try:
-        data = json.loads(GAINS_FILE.read_text())
-    except FileNotFoundError:
-        data = copy.deepcopy(_BUILTIN_GAINS)
-    if raw:
-        return data
-    if n_modes != data["n_modes"]:
+        resolved = resolve_basis(basis)
+    except ValueError as exc:
+        raise ControlLawError(str(exc)) from None
+    data = json.loads(GAINS_FILE.read_text())
+    for entry in data["sets"]:
+        if entry["basis"] == resolved and entry["n_modes"] == n_modes:
+            break
+    else:
+        have = ", ".join(f"basis {g['basis']!r} with n_modes = {g['n_modes']}" for g in data["sets"])
         raise ControlLawError(
-            f"n_modes = {n_modes!r} has no tuned default gains; accepted: {data['n_modes']} (the gains act on "
-            f"the seed-basis coordinates of that model) - pass K_D, Lambda, ... (or kp, kd) explicitly")
-    n = data["n_modes"]
-    return {law: {k: _expand(v, n) for k, v in data[law].items() if not k.startswith("_")}
+            f"basis {resolved!r} with n_modes = {n_modes!r} has no tuned default gains; accepted: {have} (the gains "
+            f"act on that model's generalised coordinates) - tune a set with python tools/tune_gains.py --basis "
+            f"{resolved} --modes {n_modes} --write, or pass K_D, Lambda, ... (or kp, kd) explicitly")
+    if raw:
+        return copy.deepcopy(entry)
+    n = int(entry["n_modes"])
+    return {law: {k: _expand(v, n) for k, v in entry[law].items() if not k.startswith("_")}
             for law in ("adaptive_robust", "pd")}

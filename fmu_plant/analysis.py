@@ -1,8 +1,8 @@
 """Analysis beside the model (after python-control: system analysis separate from simulation).
 
 - ``static_response``: equilibrium for a constant hub state (Omega, Omega_dot) and constant voltages;
-- ``steady_state``: the spinning equilibrium at Omega = omega (centrifugal stretch plus the
-  fluid-Coriolis lateral deflection);
+- ``steady_state``, ``equilibrium``: the spinning equilibrium at Omega = omega (or any constant hub state)
+  on the branch connected to rest, by continuation (``fmu_plant.equilibrium``);
 - ``linearize``: exact (M, C, K) about a state, by complex-step differentiation of the residual;
 - ``modal_analysis``: eigenvalues of the linearisation, frequencies, stability and the kind of each mode.
 """
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from .equilibrium import NoEquilibriumError, follow_equilibrium  # noqa: F401 (NoEquilibriumError re-exported)
 from .errors import DivergenceError
 from .model import PipeModel
 
@@ -42,8 +43,16 @@ def static_response(model: PipeModel, Omega: float = 0.0, Omega_dot: float = 0.0
 
 
 def steady_state(model: PipeModel, v_a=None) -> np.ndarray:
-    """The spinning equilibrium at the final hub speed Omega = omega, Omega_dot = 0."""
-    return static_response(model, model.params.omega, 0.0, v_a)
+    """The spinning equilibrium at the final hub speed Omega = omega, Omega_dot = 0, on the branch connected to
+    rest (``fmu_plant.equilibrium``; ``NoEquilibriumError`` if that branch folds before it)."""
+    return equilibrium(model, model.params.omega, 0.0, v_a)
+
+
+def equilibrium(model: PipeModel, Omega: float, Omega_dot: float = 0.0, v_a=None) -> np.ndarray:
+    """The equilibrium at constant (Omega, Omega_dot, v_a) connected to rest, by pseudo-arclength continuation
+    in (Omega, U) from q = 0; raises ``NoEquilibriumError`` (a PlantError) at a fold, never returns another
+    branch. Unlike ``static_response`` (Newton from q0), it cannot land on a spurious solution."""
+    return follow_equilibrium(model, Omega, Omega_dot, v_a)[0]
 
 
 def linearize(model: PipeModel, q, qd=None, Omega: float | None = None, Omega_dot: float = 0.0, v_a=None):
@@ -97,10 +106,10 @@ def eigenvalues(M, C, K) -> tuple[np.ndarray, np.ndarray]:
 
 
 def modal_analysis(model: PipeModel, q_eq=None, Omega: float | None = None, v_a=None) -> ModalResult:
-    """Linearise about the steady equilibrium (or q_eq) and classify the eigenvalues."""
+    """Linearise about the equilibrium connected to rest (or q_eq) and classify the eigenvalues."""
     Omega = model.params.omega if Omega is None else Omega
-    if q_eq is None:
-        q_eq = static_response(model, Omega, 0.0, v_a)
+    if q_eq is None:  # the equilibrium connected to rest (a fold raises NoEquilibriumError)
+        q_eq = equilibrium(model, Omega, 0.0, v_a)
     M, C, K = linearize(model, q_eq, None, Omega, 0.0, v_a)
     lam, vec = eigenvalues(M, C, K)
     scale = max(1.0, float(np.max(np.abs(lam))))

@@ -37,7 +37,7 @@ def run_modes(args: argparse.Namespace) -> int:
         print(json.dumps(result.as_dict()))
         return 0
     p = params
-    print(f"Linearisation about the steady spinning equilibrium (omega = {p.omega:g} rad/s, U = {p.U:g} m/s, "
+    print(f"Linearisation about the spinning equilibrium connected to rest (omega = {p.omega:g} rad/s, U = {p.U:g} m/s, "
           f"n = {model.n}, basis {model.basis})")
     print(f"equilibrium: tip_lateral = {result.tip_lateral:.6e} m, tip_axial = {result.tip_axial:.6e} m")
     print(f"{'#':>3} {'Re (1/s)':>14} {'Im (rad/s)':>14} {'f (Hz)':>12} {'zeta':>10}  kind")

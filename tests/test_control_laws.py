@@ -250,11 +250,25 @@ def test_bad_channel_count():
 
 
 # -- default gains -----------------------------------------------------------------------------------
-def test_gains_file_matches_the_builtin_copy():
+def test_gains_file_has_one_set_per_basis_and_n():
     data = json.loads(laws.GAINS_FILE.read_text())
-    for key in ("n_modes", "basis", "adaptive_robust", "pd"):
-        assert data[key] == laws._BUILTIN_GAINS[key], key
     assert "comment" in data
+    keys = [(g["basis"], g["n_modes"]) for g in data["sets"]]
+    assert len(keys) == len(set(keys)) and ("patch", 3) in keys and ("seed", 3) in keys
+    assert all(b != "auto" for b, _ in keys)  # sets name resolved bases
+    assert laws.gain_sets() == keys
+    for g in data["sets"]:
+        assert g["procedure"] and {"adaptive_robust", "pd"} <= set(g)
+
+
+def test_gains_differ_per_basis_and_auto_is_patch():
+    assert np.array_equal(default_gains(3, "auto")["pd"]["kp"], default_gains(3, "patch")["pd"]["kp"])
+    assert not np.array_equal(default_gains(3, "seed")["pd"]["kp"], default_gains(3, "patch")["pd"]["kp"])
+    with pytest.raises(ControlLawError, match="basis 'modal' with n_modes = 3 has no tuned default gains.*"
+                                              "tools/tune_gains.py --basis modal --modes 3"):
+        default_gains(3, "modal")
+    with pytest.raises(ControlLawError, match="basis 'fourier' is not accepted"):
+        default_gains(3, "fourier")
 
 
 def test_default_gains_are_the_laws_defaults(K_pea):
@@ -269,5 +283,5 @@ def test_default_gains_are_the_laws_defaults(K_pea):
     # the PD law is the adaptive-robust law's linear part: kp = K_D Lambda, kd = K_D
     np.testing.assert_allclose(pd.kp, law.K_D * law.Lambda, rtol=1e-6)
     np.testing.assert_array_equal(pd.kd, law.K_D)
-    with pytest.raises(ControlLawError, match="n_modes"):
+    with pytest.raises(ControlLawError, match="n_modes = 4"):
         default_gains(4)

@@ -20,7 +20,9 @@ def ramp_case():
     # Constant-acceleration spin-up with flow: Omega_dot jumps at t = 0 and t = t_spinup = 0.4 s,
     # so this also checks the restarts at the hub breakpoints (without them the order drops to one).
     p = PlantParameters(spinup_profile="ramp", t_spinup=0.4, omega=2.0, U=1.0)
-    model = PipeModel(p, 2)
+    # the seed basis: its stiffest mode (n = 2) is slow enough for 0.5-2 ms steps to be in the asymptotic
+    # range; the patch basis's layers' static shape has an axial/lateral mode near 4000 rad/s (omega h ~ 4)
+    model = PipeModel(p, 2, "seed")
     ref = sample(ScipyReference(model, rtol=1e-11, atol=1e-16), 0.8, 0.01, 0.01)
     return model, ref
 
@@ -57,7 +59,7 @@ def test_jacobi_integral_conserved_to_the_order_of_the_method():
 def test_voltage_jump_keeps_second_order():
     # A step of actuator voltage at t = 0: the integrator restarts with the consistent acceleration.
     p = PlantParameters(U=0.0, omega=0.0, spinup_profile="constant")
-    model = PipeModel(p, 2)
+    model = PipeModel(p, 2, "seed")  # asymptotic range at 1-2 ms, as in ramp_case
     v = np.array([100.0, -100.0])
 
     def run(cls, h, **kw):

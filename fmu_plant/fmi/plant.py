@@ -81,6 +81,8 @@ class RotatingPipeSlave(GuardedSlave):
 
     #: Number of trial functions for each of s and w2; fixed per build (the generated entry module sets it).
     n_modes: ClassVar[int] = 3
+    #: Trial functions (fmu_plant.basis, resolved: never ``auto``); fixed per build like n_modes.
+    basis: ClassVar[str] = "patch"
     expected_errors = (ValueError, PlantError)  # PlantError: also DivergenceError, reported as fmi2Error
     description = ("Rotating flexible cantilever pipe conveying fluid with a piezoelectric patch "
                    "(Khajehpour & Azadi, LAJSS 12 (2015) 1042-1060)")
@@ -118,6 +120,10 @@ class RotatingPipeSlave(GuardedSlave):
         ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=n, group="Numerics",
                           description=f"Number n of trial functions for each of s and w2 (seed Eqs. 14, 43); "
                                       f"fixed at build time: this FMU has n = {n}"))
+        ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis, group="Numerics",
+                          description=f"Trial functions of the generalised coordinates q1, q2 (fmu_plant.basis, "
+                                      f"docs/model.md section 7); fixed at build time: this FMU has {self.basis!r}; "
+                                      "full-state controllers must have gains for the same basis and n_modes"))
         ports.append(Port("n_channels", "Integer", "local", "constant", initial="exact", start=nc, group="Numerics",
                           description="Number N of voltage channels: one per piezo layer (+j side, -j side)"))
         side = ("+j side, in the plane of rotation", "-j side")
@@ -131,7 +137,8 @@ class RotatingPipeSlave(GuardedSlave):
         for coord, what in (("q1", "stretch s"), ("q2", "lateral deflection w2")):
             for k, name in enumerate(self._names(coord, n)):
                 ports.append(Port(name, "Real", unit="m", group="Outputs", description=(
-                    f"Generalised coordinate {k + 1} of the {what} (seed Eq. 14, trial function {k + 1} of Eq. 43)"),
+                    f"Generalised coordinate {k + 1} of the {what} (seed Eq. 14; trial function {k + 1} of the "
+                    f"basis {self.basis!r})"),
                     **out))
         for coord, what in (("q1_dot", "q1"), ("q2_dot", "q2")):
             for k, name in enumerate(self._names(coord, n)):
@@ -174,7 +181,7 @@ class RotatingPipeSlave(GuardedSlave):
         if port.causality != "parameter" or self._mode != "stepping" or port.name == "max_internal_step":
             return
         params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])  # validates the whole set
-        self._swap_model(PipeModel(params, self.n_modes), params)
+        self._swap_model(PipeModel(params, self.n_modes, self.basis), params)
 
     def _swap_model(self, model: PipeModel, params: PlantParameters) -> None:
         """Continue the current motion with a rebuilt model (a tunable parameter changed)."""
@@ -239,7 +246,7 @@ class RotatingPipeSlave(GuardedSlave):
     # -- life cycle ---------------------------------------------------------------------------------
     def initialize(self, start_time):
         params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
-        self._model = PipeModel(params, self.n_modes)
+        self._model = PipeModel(params, self.n_modes, self.basis)
         self._params = params
         self._integ = NewmarkIntegrator(self._model, start_time)
         self._update_outputs(start_time)
@@ -270,7 +277,7 @@ class RotatingPipeSlave(GuardedSlave):
             return
         params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
         if self._model is None or params != self._params:
-            self._model, self._params = PipeModel(params, self.n_modes), params
+            self._model, self._params = PipeModel(params, self.n_modes, self.basis), params
         integ = NewmarkIntegrator(self._model)
         vars(integ).update(copy.deepcopy(core["integrator"]))
         self._integ = integ

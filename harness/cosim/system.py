@@ -2,8 +2,10 @@
 
 Connections are made by port name: an input of one FMU is fed by the output of the same name of another.
 ``System.check`` runs before time zero: every input is connected or deliberately left at its start value,
-every connection joins an output to an input of the same type, and an input has at most one source. A
-mismatch raises ``ConnectionMismatchError`` listing the unmatched ports of each FMU.
+every connection joins an output to an input of the same type, an input has at most one source, and two
+connected FMUs that both declare their generalised coordinates (constants ``basis`` and ``n_modes``: the
+plant, and a full-state controller for its gains) declare the same. A mismatch raises
+``ConnectionMismatchError`` listing the unmatched ports of each FMU.
 """
 from __future__ import annotations
 
@@ -60,6 +62,7 @@ class System:
                                     f"({b.type}): types differ")
                 fed.setdefault((c.target, c.input), []).append(c)
                 used_outputs.add((c.source, c.output))
+        problems += self._coordinate_mismatches()
         for key, cs in fed.items():
             if len(cs) > 1:
                 problems.append(f"input {key[0]}.{key[1]} has {len(cs)} sources: "
@@ -82,6 +85,24 @@ class System:
             lines.append("  (an input may be left at its start value on purpose: list it under 'unconnected' "
                          "in the scenario)")
             raise ConnectionMismatchError("\n".join(lines))
+
+    def _coordinate_mismatches(self) -> list[str]:
+        """Connected FMUs that both declare the generalised coordinates (constants ``basis`` and ``n_modes``:
+        the plant, and a full-state controller for the coordinates its gains are for) must agree."""
+        out, seen = [], set()
+        for c in self.connections:
+            pair = tuple(sorted((c.source, c.target)))
+            if pair in seen or not all(n in self.instances for n in pair):
+                continue
+            seen.add(pair)
+            (a, ca), (b, cb) = ((n, _coordinates(self.instances[n])) for n in pair)
+            if ca is None or cb is None or ca == cb:
+                continue
+            out.append(f"FMU '{a}' ({self.instances[a].model_name}) declares the generalised coordinates of basis "
+                       f"{ca[0]!r} with n_modes = {ca[1]}, FMU '{b}' ({self.instances[b].model_name}) those of basis "
+                       f"{cb[0]!r} with n_modes = {cb[1]}: a full-state controller's gains act on the plant's "
+                       f"coordinates; build a consistent set (pipe-cosim build --basis NAME --modes N)")
+        return out
 
     # -- parameters -------------------------------------------------------------------------------------
     def resolve_settings(self, settings: list[tuple[str, object]], strict: bool = True) -> dict[str, dict[str, object]]:
@@ -111,6 +132,14 @@ class System:
                                        f"(variability {var.variability!r}); only parameters and inputs can be set")
                 out[t][name] = inst.convert(name, value)
         return out
+
+
+def _coordinates(inst: FMUInstance) -> tuple[str, int] | None:
+    """(basis, n_modes) an FMU declares as constants, or None if it declares no basis."""
+    b, n = inst.variables.get("basis"), inst.variables.get("n_modes")
+    if b is None or n is None or b.variability != "constant" or n.variability != "constant":
+        return None
+    return str(b.start), int(float(n.start))
 
 
 def connect_by_name(instances: list[FMUInstance]) -> list[Connection]:

@@ -152,6 +152,7 @@ keep_namespace(globals())  # pythonfmu 0.7.0 drops a reference to this namespace
 
 class {model}(Fmi2Slave):
     n_modes = {n_modes}
+    basis = "{basis}"
     fmu_guid = "{guid}"
 '''
 
@@ -171,12 +172,13 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: Path | None = None) -> Path:
-    """Build one FMU into out_dir/<model>.fmu and return its path."""
+              shim: Path | None = None, basis: str = "auto") -> Path:
+    """Build one FMU into out_dir/<model>.fmu and return its path (``basis`` resolved: auto -> patch)."""
     spec = MODELS[model]
+    basis = _resolved_basis(basis)
     source_root = Path(source_root or default_source_root())
     files = _collect(source_root, spec.packages)
-    digest = hashlib.sha256(f"{model}|n={n_modes}|shim={shim is not None}|v1".encode())
+    digest = hashlib.sha256(f"{model}|n={n_modes}|basis={basis}|shim={shim is not None}|v1".encode())
     for rel, content in sorted(files.items()):
         digest.update(rel.encode() + b"\0" + hashlib.sha256(content).digest())
     tag = digest.hexdigest()[:12]
@@ -198,7 +200,8 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
             f'"""Code bundled in the {model} FMU (pipe-cosim build {tag}): {", ".join(spec.packages)} and '
             f'PythonFMU\'s Python package, imported under this unique name."""\n')
         (resources / f"{entry}.py").write_text(ENTRY_TEMPLATE.format(
-            model=model, tag=tag, package=package, module=spec.module, cls=spec.cls, n_modes=int(n_modes), guid=guid))
+            model=model, tag=tag, package=package, module=spec.module, cls=spec.cls, n_modes=int(n_modes), basis=basis,
+            guid=guid))
         (resources / "slavemodule.txt").write_text(entry)
         (resources / "requirements.txt").write_text(
             f"# Python {PYTHON_REQUIREMENT} with:\n" + "\n".join(REQUIREMENTS) + "\n")
@@ -234,10 +237,25 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
     return target
 
 
-def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, compiler: str | None = None):
-    """Build the FMUs (default: all four) into out_dir; return their paths."""
+def _resolved_basis(basis: str) -> str:
+    from fmu_plant.basis import BASES, resolve_basis
+
+    try:
+        return resolve_basis(basis)
+    except ValueError:
+        raise BuildError(f"basis {basis!r} is not accepted; accepted: one of {', '.join(BASES)}") from None
+
+
+def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, compiler: str | None = None,
+               basis: str = "auto"):
+    """Build the FMUs (default: all four) into out_dir for one basis and n; return their paths.
+
+    The plant and the full-state controllers of one call share (basis, n_modes): a consistent set. A
+    controller with gains needs a tuned set for them in fmu_controller/data/gains.json (BuildError if not).
+    """
     if isinstance(n_modes, bool) or not isinstance(n_modes, int) or not 1 <= n_modes <= 20:
         raise BuildError(f"n_modes = {n_modes!r} is not accepted; accepted: an integer in [1, 20]")
+    basis = _resolved_basis(basis)
     names = list(models or MODELS)
     unknown = [m for m in names if m not in MODELS]
     if unknown:
@@ -245,7 +263,9 @@ def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, 
     out_dir = Path(out_dir)
     with tempfile.TemporaryDirectory(prefix="pipe-cosim-shim-") as tmp:
         shim = compile_status_shim(Path(tmp), compiler)
-        return [build_fmu(m, out_dir, n_modes, source_root, shim) for m in names]
+        if set(names) & GAIN_MODELS:
+            _check_gains(n_modes, basis)
+        return [build_fmu(m, out_dir, n_modes, source_root, shim, basis) for m in names]
 
 
 def _validate(path: Path) -> list[str]:
@@ -254,27 +274,34 @@ def _validate(path: Path) -> list[str]:
     return validate_fmu(str(path))
 
 
-def run_build(args) -> int:
-    """The ``build`` sub-command."""
+#: The FMUs whose gains act on the plant's coordinates (they need a tuned set for the build's basis and n).
+GAIN_MODELS = {"AdaptiveRobustController", "PDController"}
+
+
+def _check_gains(n_modes: int, basis: str) -> None:
     from fmu_controller.laws import ControlLawError, default_gains
 
-    wanted = args.model or list(MODELS)
-    if {"AdaptiveRobustController", "PDController"} & set(wanted):
-        try:  # checked before anything is built: the gains are tuned per mode count
-            default_gains(args.modes)
-        except ControlLawError as exc:
-            print(f"pipe-cosim build: error: {exc}; the plant and PassiveController build for any n "
-                  f"(--model RotatingPipe --model PassiveController)", file=sys.stderr)
-            return 2
     try:
-        paths = build_fmus(args.out, args.modes, args.model or None, compiler=args.cc)
+        default_gains(n_modes, basis)
+    except ControlLawError as exc:
+        raise BuildError(f"{exc}; the plant and PassiveController build for any basis and n "
+                         f"(--model RotatingPipe --model PassiveController)") from None
+
+
+def run_build(args) -> int:
+    """The ``build`` sub-command."""
+    wanted = args.model or list(MODELS)
+    try:  # checked before anything is built: the gains are tuned per basis and mode count
+        if set(wanted) & GAIN_MODELS:
+            _check_gains(args.modes, _resolved_basis(args.basis))
+        paths = build_fmus(args.out, args.modes, args.model or None, compiler=args.cc, basis=args.basis)
     except BuildError as exc:
         print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
         return 2
     status = 0
     for path in paths:
         problems = _validate(path)
-        print(f"{path}  ({path.stat().st_size // 1024} KiB, n = {args.modes}): "
+        print(f"{path}  ({path.stat().st_size // 1024} KiB, basis {_resolved_basis(args.basis)}, n = {args.modes}): "
               + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
         for p in problems:
             print(f"    {p}")
@@ -310,6 +337,11 @@ def build_system_description(out_dir, built) -> Path | None:
 def add_build_arguments(parser) -> None:
     parser.add_argument("--modes", type=int, default=3, metavar="N",
                         help="number of trial functions n for each of s and w2, fixed per build (1..20, default 3)")
+    from fmu_plant.basis import BASES
+
+    parser.add_argument("--basis", default="auto", choices=BASES, metavar="NAME",
+                        help="trial functions of the plant coordinates, fixed per build, shared by the plant and the "
+                             "full-state controllers: " + ", ".join(BASES) + " (default auto = patch, converged)")
     parser.add_argument("--out", default="dist", metavar="DIR", help="output directory (default dist/)")
     parser.add_argument("--model", action="append", choices=list(MODELS), metavar="NAME",
                         help="build only this FMU (repeatable): " + ", ".join(MODELS))

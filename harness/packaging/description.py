@@ -126,6 +126,14 @@ Python 3 installation directory on <code>PATH</code>), and numpy and scipy must 
 win64 binary is built by PythonFMU's project and not tested by pipe-cosim.</p>"""
 
 
+def _basis_html(instance) -> str:
+    basis = getattr(type(instance), "basis", None)
+    if basis is None or not any(p.name == "basis" for p in instance.ports):
+        return ""
+    return (f", trial-function basis <b>{html.escape(basis)}</b> (constant variable <code>basis</code>; "
+            "a full-state controller's gains must be for the plant's basis and n)")
+
+
 def documentation_page(model: str, instance, ports, n_modes: int, tag: str, guid: str, shim: bool) -> str:
     e = html.escape
     groups: dict[str, list] = {}
@@ -168,7 +176,7 @@ td,th{{border:1px solid #bbb;padding:2px 6px;vertical-align:top;text-align:left}
 <p>{e(type(instance).description)}.</p>
 <p>FMI 2.0 co-simulation FMU built by <code>pipe-cosim build</code> {e(PROJECT_VERSION)} with PythonFMU.
 Number of trial functions: <b>n = {n_modes}</b> for each of the stretch s and the lateral deflection w2 (fixed per
-build; constant variable <code>n_modes</code>). GUID <code>{e(guid)}</code>; bundled code package
+build; constant variable <code>n_modes</code>){_basis_html(instance)}. GUID <code>{e(guid)}</code>; bundled code package
 <code>pipecosim_{e(tag)}</code>.</p>
 <p>Author: {e(AUTHOR)}. Version {e(PROJECT_VERSION)}. License: {e(LICENSE)}. {e(COPYRIGHT)}.</p>
 <h2>Requirements</h2>

@@ -83,10 +83,14 @@ def _rebuild_if_stale(model: str, path: Path) -> None:
         n_modes = int(next(v.start for v in md.modelVariables if v.name == "n_modes"))
     except Exception:
         n_modes = 3
-    print(f"pipe-cosim run: {path} is older than the sources under {root}; rebuilding it (n = {n_modes})",
-          file=sys.stderr)
+    try:  # FMUs built before the basis was a build constant: auto
+        basis = str(next(v.start for v in md.modelVariables if v.name == "basis"))
+    except Exception:
+        basis = "auto"
+    print(f"pipe-cosim run: {path} is older than the sources under {root}; rebuilding it (basis {basis}, "
+          f"n = {n_modes})", file=sys.stderr)
     try:
-        build_fmus(path.parent, n_modes, [model])
+        build_fmus(path.parent, n_modes, [model], basis=basis)
     except BuildError as exc:
         raise ScenarioError(f"rebuilding {model} failed: {exc}") from None
 

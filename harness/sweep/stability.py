@@ -12,6 +12,10 @@ from harness.sweep.figures import cell_edges, save_figure
 from harness.sweep.plan import LARGE_DEFLECTION, STABILITY_KEYS, STABILITY_TABLE, STATUS_COLUMNS, SweepPlan, Targets
 from harness.sweep.table import cell_text
 
+#: status of a grid point where the equilibrium branch connected to rest folds before the point (its error
+#: says where); the tip deflection columns then give the deflection at the fold
+NO_EQUILIBRIUM = "no equilibrium"
+
 
 # -- stability map (linearisation, no time simulation) ------------------------------------------------------
 def stability_map(plan: SweepPlan, out: Path, progress: bool = True) -> Path:
@@ -20,6 +24,7 @@ def stability_map(plan: SweepPlan, out: Path, progress: bool = True) -> Path:
     from tqdm import tqdm
 
     from fmu_plant.analysis import modal_analysis
+    from fmu_plant.equilibrium import NoEquilibriumError
     from fmu_plant.errors import PlantError
     from fmu_plant.model import PipeModel
 
@@ -44,6 +49,10 @@ def stability_map(plan: SweepPlan, out: Path, progress: bool = True) -> Path:
                        critical_frequency_hz=float(r.frequencies_hz[k]), critical_kind=r.kinds[k],
                        unstable_modes=int(np.sum(r.eigenvalues.real > 1e-9 * scale)),
                        equilibrium_tip_lateral=float(r.tip_lateral), tip_over_length=abs(r.tip_lateral) / params.L)
+        except NoEquilibriumError as exc:  # the branch from rest folds before this point: reported, not guessed
+            f = exc.path.fold
+            row.update(status=NO_EQUILIBRIUM, error=str(exc),
+                       equilibrium_tip_lateral=float(f.tip_lateral), tip_over_length=abs(f.tip_lateral) / params.L)
         except PlantError as exc:
             row.update(status="failed", error=str(exc))
         rows.append(row)
@@ -70,6 +79,7 @@ def _plot_stability(plan: SweepPlan, rows, path: Path, n: int) -> None:
     growth = np.full((len(ax_y.values), len(ax_x.values)), np.nan)
     unstable = np.full_like(growth, np.nan)
     large = np.zeros_like(growth)
+    folded = []
     index = {(r[ax_x.name], r[ax_y.name]): r for r in rows}
     for j, y in enumerate(ax_y.values):
         for i, x in enumerate(ax_x.values):
@@ -78,6 +88,8 @@ def _plot_stability(plan: SweepPlan, rows, path: Path, n: int) -> None:
                 growth[j, i] = r["max_real_part"]
                 unstable[j, i] = 0.0 if r["stable"] else 1.0
                 large[j, i] = 1.0 if r["tip_over_length"] > LARGE_DEFLECTION else 0.0
+            elif r["status"] == NO_EQUILIBRIUM:
+                folded.append((x, y))
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     lim = float(np.nanmax(np.abs(growth))) if np.isfinite(growth).any() else 1.0
     im = ax.pcolormesh(cell_edges(ax_x.values), cell_edges(ax_y.values), growth, cmap="RdBu_r", vmin=-lim, vmax=lim,
@@ -92,10 +104,13 @@ def _plot_stability(plan: SweepPlan, rows, path: Path, n: int) -> None:
         for j, i in zip(*np.nonzero(large)):
             ax.add_patch(Rectangle((ex[i], ey[j]), ex[i + 1] - ex[i], ey[j + 1] - ey[j], fill=False, hatch="//",
                                    edgecolor="0.35", linewidth=0.0))
+    if folded:
+        ax.plot([x for x, _ in folded], [y for _, y in folded], "kx", markersize=6, linestyle="none")
     ax.set_xlabel(ax_x.name)
     ax.set_ylabel(ax_y.name)
     ax.set_title(f"stability of the linearised plant ({plan.scenario.name} plant parameters, n = {n})\n"
-                 f"black: flutter boundary; hatched: |tip| > {LARGE_DEFLECTION:g} L at the equilibrium", fontsize=8)
+                 f"black: flutter boundary; hatched: |tip| > {LARGE_DEFLECTION:g} L at the equilibrium"
+                 + ("; x: no equilibrium connected to rest (fold)" if folded else ""), fontsize=8)
     save_figure(fig, path)
 
 
