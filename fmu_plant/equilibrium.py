@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import PlantError
+from .errors import InputError, PlantError
 from .model import PipeModel
 
 _H = 1e-30  # complex step
@@ -127,6 +127,10 @@ def follow_equilibrium(model: PipeModel, Omega: float, Omega_dot: float = 0.0, v
     Returns (q, path). Raises ``NoEquilibriumError`` (with the fold in ``.path.fold``) if the branch turns
     back before the target, ``PlantError`` if the continuation stalls (step below ``ds_min``).
     """
+    for name, value in (("Omega", Omega), ("Omega_dot", Omega_dot)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
+            raise InputError(f"{name} = {value!r} is not accepted; accepted: a finite number (rad/s"
+                             f"{'^2' if name == 'Omega_dot' else ''})")
     sys_ = _Loaded(model, Omega, Omega_dot, v_a)
     L = model.params.L
     m = model.ndof

@@ -74,7 +74,7 @@ class Instance:
             elif v.type == "Boolean":
                 self.fmu.setBoolean([v.valueReference], [bool(value)])
             else:
-                self.fmu.setString([v.valueReference], [str(value).encode()])
+                self.fmu.setString([v.valueReference], [str(value)])  # FMPy encodes
 
     def get(self, name):
         v = self.variables[name]

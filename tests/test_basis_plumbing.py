@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import pytest
 from fmpy import read_model_description
-from fmu_support import built_fmus
+from fmu_support import Instance, built_fmus, expect_error
 
 from fmu_controller.laws import default_gains
 from harness.cli import main as cli_main
@@ -89,3 +89,16 @@ def test_check_compares_basis_and_n(controller, ok):
     else:
         with pytest.raises(ConnectionMismatchError, match=f"basis {controller[0]!r} with n_modes = {controller[1]}"):
             system.check()
+
+
+@pytest.mark.parametrize("model", ["RotatingPipe", "AdaptiveRobustController"])
+def test_basis_and_n_cannot_be_set_and_the_instance_stays_usable(fmus, model):
+    inst = Instance(fmus[model], "constants")
+    try:
+        expect_error(inst, lambda: inst.set(basis="seed"), "'basis' has causality 'local' and cannot be set")
+        expect_error(inst, lambda: inst.set(n_modes=4), "'n_modes' has causality 'local' and cannot be set")
+        assert inst.get("basis") == "patch" and inst.get("n_modes") == 3
+        inst.initialize()
+        inst.step(1e-3)
+    finally:
+        inst.close()

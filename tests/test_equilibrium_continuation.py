@@ -86,3 +86,12 @@ def test_modes_command_reports_the_fold_instead_of_a_spurious_branch():
     assert res.returncode == 2, res.stdout
     assert "no equilibrium connected to rest" in res.stderr and "Traceback" not in res.stderr
     assert res.stdout == ""
+
+
+@pytest.mark.parametrize("name, value", [("Omega", float("nan")), ("Omega", float("inf")), ("Omega_dot", float("nan"))])
+def test_bad_hub_state_is_named(name, value):
+    from fmu_plant.errors import InputError
+
+    args = {"Omega": 1.0, "Omega_dot": 0.0, name: value}
+    with pytest.raises(InputError, match=f"^{name} = nan is not accepted|^{name} = inf is not accepted"):
+        follow_equilibrium(PipeModel(PlantParameters(piezo_stiffness=False), 2, "seed"), **args)

@@ -33,7 +33,8 @@ set of ``fmu_controller/data/gains.json`` was found with, made repeatable:
    20 s at 1 ms) in the tuning case with PD and adaptive-robust, against the passive run; printed.
 
 ``--write`` adds or replaces the set for (basis, n) in fmu_controller/data/gains.json. The search takes a
-few minutes on one core (``--maxiter`` and ``--popsize`` trade it against quality).
+few minutes on one core (14 min on the loaded 2-core machine for the shipped set; ``--maxiter`` and
+``--popsize`` trade it against quality).
 """
 from __future__ import annotations
 
@@ -214,9 +215,9 @@ def main(argv=None) -> int:
                         help="the case the objective is computed in (default seed-appendix,1,0.5)")
     parser.add_argument("--adaptation-from", default="seed,3", metavar="BASIS,N",
                         help="gains set whose gamma, epsilon0, K_epsilon, mu0 are kept (default seed,3)")
-    parser.add_argument("--maxiter", type=int, default=25)
-    parser.add_argument("--popsize", type=int, default=6)
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--maxiter", type=int, default=60)
+    parser.add_argument("--popsize", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--write", action="store_true", help="add/replace the set in gains.json")
     parser.add_argument("--print-parameters", action="store_true",
                         help="print the result as controller_parameters for a scenario file")
