@@ -23,9 +23,14 @@ from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 
 from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_actuator_matrix
 
-#: The nominal plant parameters the actuator matrix K_pea depends on (r_in only for the r_in < r_out check).
-NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "piezo_x0", "piezo_length", "piezo_width", "piezo_thickness",
-                      "piezo_e31", "v_max")
+#: The nominal plant parameters the actuator matrix K_pea and the coordinates depend on. In the patch basis the
+#: trial functions are the modes of the stepped structure, so the coordinates q that the gains act on depend on
+#: its stiffness and mass (EI, rho, r_in, rho_fluid, m_tip, the layers' E, density and piezo_stiffness), not only
+#: on the patch geometry: a controller whose nominal structure differs from the plant's reads the plant's q as
+#: other shapes (model error; set both from the same values, as the scenarios' "parameters" do).
+NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "EI", "rho", "rho_fluid", "m_tip", "piezo_x0", "piezo_length",
+                      "piezo_width", "piezo_thickness", "piezo_E", "piezo_rho", "piezo_e31", "piezo_stiffness",
+                      "v_max")
 
 
 class ControllerSlave(GuardedSlave):

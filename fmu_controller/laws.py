@@ -41,6 +41,18 @@ from pathlib import Path
 import numpy as np
 
 GAINS_FILE = Path(__file__).with_name("data") / "gains.json"
+#: The file's content when this module was imported. Inside an FMU the module's directory is the importer's
+#: extraction directory, which may be gone when a later instance of the same FMU reuses the loaded module.
+_GAINS_AT_IMPORT = GAINS_FILE.read_text() if GAINS_FILE.is_file() else None
+
+
+def _gains_data() -> dict:
+    try:
+        return json.loads(GAINS_FILE.read_text())
+    except FileNotFoundError:
+        if _GAINS_AT_IMPORT is None:
+            raise ControlLawError(f"the gains file {GAINS_FILE} is missing") from None
+        return json.loads(_GAINS_AT_IMPORT)
 
 __all__ = [
     "ControlLawError", "ControlLaw", "PassiveLaw", "PDLaw", "AdaptiveRobustLaw",
@@ -337,7 +349,7 @@ def _expand(value, n):
 
 def gain_sets() -> list[tuple[str, int]]:
     """(basis, n_modes) of every tuned set in ``fmu_controller/data/gains.json``."""
-    return [(g["basis"], int(g["n_modes"])) for g in json.loads(GAINS_FILE.read_text())["sets"]]
+    return [(g["basis"], int(g["n_modes"])) for g in _gains_data()["sets"]]
 
 
 def default_gains(n_modes: int = 3, basis: str = "auto", raw: bool = False) -> dict:
@@ -355,7 +367,7 @@ def default_gains(n_modes: int = 3, basis: str = "auto", raw: bool = False) -> d
         resolved = resolve_basis(basis)
     except ValueError as exc:
         raise ControlLawError(str(exc)) from None
-    data = json.loads(GAINS_FILE.read_text())
+    data = _gains_data()
     for entry in data["sets"]:
         if entry["basis"] == resolved and entry["n_modes"] == n_modes:
             break

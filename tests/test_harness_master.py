@@ -17,6 +17,9 @@ from harness.errors import HarnessError
 from harness.studies.monolithic import run_monolithic
 
 STOP = 2.0
+#: seed-appendix (no layer stiffness): there the patch acts (tens of volts within these 2 s); with the stiff layers
+#: of the default configuration the gains of the converged basis give under 1 V, too little to measure coupling
+CONFIG = {"piezo_stiffness": False}
 FINE = 2.5e-4  # Newmark step of every run of the convergence study; the reference's communication step too
 
 
@@ -34,7 +37,8 @@ def cosim(fmus, step, algorithm="jacobi", controller="AdaptiveRobustController",
         system.check()
         master = MasterAlgorithm(system, step, algorithm)
         rec = Recorder([(plant, plant.names("output") + plant.names("input"))])
-        master.initialize({"plant": dict(plant_values or {}), "controller": dict(controller_values or {})}, stop)
+        master.initialize({"plant": {**CONFIG, **(plant_values or {})},
+                           "controller": {**CONFIG, **(controller_values or {})}}, stop)
         master.run(stop, rec, interval)
         return rec.series()
     finally:
@@ -43,7 +47,7 @@ def cosim(fmus, step, algorithm="jacobi", controller="AdaptiveRobustController",
 
 
 def monolithic(step, internal, interval=4e-3, stop=STOP):
-    p = PlantParameters()
+    p = PlantParameters(**CONFIG)
     law = AdaptiveRobustLaw(nominal_actuator_matrix(p), p.v_max)
     return run_monolithic(p, law, stop_time=stop, step=step, max_internal_step=internal, output_interval=interval)
 
@@ -61,10 +65,9 @@ def test_jacobi_is_the_monolithic_coupling_at_the_same_step(fmus):
     np.testing.assert_allclose(co["Omega"], mono["Omega"], atol=1e-12)
 
 
-#: PD at a fifth of its default gains: unsaturated (peak 150 V) and well inside the sampled loop's stability
-#: region, so the coupling error is in its asymptotic (first-order) regime; the default gains are close to the
-#: 1 ms sampling limit (fmu_controller/data/gains.json) and the loop goes unstable at a 4 ms step.
-PD_SCALE = 0.2
+#: PD at its default gains (patch basis, n = 3): unsaturated (peak 36 V in these 2 s) and inside the sampled
+#: loop's stability region up to a 4 ms step, so the coupling error is in its asymptotic (first-order) regime.
+PD_SCALE = 1.0
 STUDY_STEPS = (4e-3, 2e-3, 1e-3, 5e-4)
 
 
@@ -76,7 +79,7 @@ def pd_gains():
 @pytest.fixture(scope="module")
 def study(fmus):
     """Reference: monolithic at the FINE communication step; co-simulations at h with FINE Newmark sub-steps."""
-    p = PlantParameters()
+    p = PlantParameters(**CONFIG)
     kp, kd = pd_gains()
     ref = run_monolithic(p, PDLaw(nominal_actuator_matrix(p), p.v_max, kp=kp, kd=kd), stop_time=STOP, step=FINE,
                          max_internal_step=FINE, output_interval=4e-3)
@@ -102,7 +105,7 @@ def test_coupling_error_is_first_order_in_the_step(study):
     """The error against the reference (itself coupled at FINE) is C (h - FINE); the difference between the
     runs at h and h/2 halves when h is halved."""
     ref, runs = study
-    assert 50.0 < np.abs(ref["v_a"]).max() < 200.0  # the controller acts and stays unsaturated
+    assert 10.0 < np.abs(ref["v_a"]).max() < 200.0  # the controller acts and stays unsaturated
     errors = [coupling_error(ref, runs[h]) for h in STUDY_STEPS]
     assert errors[0] > 1e-6, errors  # far above round-off: the ratios mean something
     for (h1, e1), (h2, e2) in zip(zip(STUDY_STEPS, errors), zip(STUDY_STEPS[1:], errors[1:])):
@@ -119,7 +122,7 @@ def test_coupling_error_is_first_order_in_the_step(study):
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_coupling_error_of_the_seed_law_at_1_ms_is_below_one_percent(seed_law_runs, algorithm):
     ref, runs = seed_law_runs
-    assert np.abs(ref["v_a"]).max() > 50.0
+    assert np.abs(ref["v_a"]).max() > 10.0
     assert coupling_error(ref, runs[algorithm]) < 0.01
 
 
