@@ -36,7 +36,9 @@ AUTHORITY_LIMITED = {(2.0, 1.0)}
 def runs(tmp_path_factory):
     fmus = built_fmus(tmp_path_factory)
     plant = str(fmus["RotatingPipe"])
-    jobs = {(omega, U, name): (plant, str(fmus[name]), omega, U, 20.0, 1e-3, 10, PLANT_CONFIGURATION)
+    # the controller's nominal structure is the plant's: its patch-basis coordinates are the structure's modes
+    jobs = {(omega, U, name): (plant, str(fmus[name]), omega, U, 20.0, 1e-3, 10, PLANT_CONFIGURATION,
+                               PLANT_CONFIGURATION if name == "AdaptiveRobustController" else {})
             for omega, U in SEED_CASES for name in ("AdaptiveRobustController", "PassiveController")}
     with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {key: pool.submit(closed_loop, *args) for key, args in jobs.items()}
@@ -86,7 +88,7 @@ def runs_layers_1m(tmp_path_factory):
 @pytest.mark.parametrize("omega, U", SEED_CASES)
 def test_stiff_full_length_layers_reduce_the_tip_deflection_in_all_four_cases(runs_layers_1m, omega, U):
     """One gain set, all four seed cases, with the layers' own stiffness: peak and RMS after the spin-up at most
-    half the passive ones, within v_max (measured: 0.27 of the passive, 11 dB, at most 94 V)."""
+    half the passive ones, within v_max (measured: 0.02-0.03 of the passive, 32-33 dB, at most 124 V)."""
     common, _ = _layers_1m()
     assert common["piezo_x0"] == 0.0 and common["piezo_length"] == 1.0 and "piezo_stiffness" not in common
     controlled = runs_layers_1m[(omega, U, "AdaptiveRobustController")]

@@ -73,9 +73,7 @@ def test_channel_mismatch_is_rejected():
 def test_closed_loop_reduces_the_lateral_tip_deflection():
     """Seed case omega = 1 rad/s, U = 0.5 m/s, seed-appendix plant, default gains, 1 ms, first 6 s of the
     spin-up (the deflection builds up from the Euler and fluid-Coriolis loads): both laws cut the RMS of
-    the tip deflection by more than 6 dB within v_max; the full 20 s runs are in gains.json. (The seed's law
-    realises its gains through pinv(K_pea) with positive diagonal entries, so the feedback it can form depends
-    on the coordinates: in the converged patch basis the best found is about 9 dB, docs/control.md.)"""
+    the tip deflection by more than 10 dB within v_max; the full 20 s runs are in gains.json."""
     K = nominal_actuator_matrix(SEED_CASE, 3)
     runs = {name: run_monolithic(SEED_CASE, law, stop_time=6.0, step=1e-3)
             for name, law in (("passive", PassiveLaw(2)), ("pd", PDLaw(K, 200.0)),
@@ -83,6 +81,6 @@ def test_closed_loop_reduces_the_lateral_tip_deflection():
     rms = {k: float(np.sqrt(np.mean(r["tip_lateral"] ** 2))) for k, r in runs.items()}
     assert rms["passive"] > 5e-3  # the passive pipe really deflects (about 10 mm RMS over the window)
     for k in ("pd", "ar"):
-        assert 20 * np.log10(rms["passive"] / rms[k]) > 6.0, (k, rms)
+        assert 20 * np.log10(rms["passive"] / rms[k]) > 10.0, (k, rms)
         assert np.max(np.abs(runs[k]["v_a"])) <= 200.0
         assert np.max(np.abs(runs[k]["v_a"])) > 50.0  # the actuator is really used

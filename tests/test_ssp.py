@@ -50,11 +50,12 @@ def test_ssp_holds_the_ssd_the_fmus_and_the_seed_case_parameters(ssp_file, fmu_d
     with zipfile.ZipFile(ssp_file) as z:
         names = set(z.namelist())
         assert names == {"SystemStructure.ssd", "resources/RotatingPipe.fmu",
-                         "resources/AdaptiveRobustController.fmu", "resources/plant.ssv"}
+                         "resources/AdaptiveRobustController.fmu", "resources/plant.ssv", "resources/controller.ssv"}
         for m in ("RotatingPipe", "AdaptiveRobustController"):  # the FMUs as built, byte for byte
             assert z.read(f"resources/{m}.fmu") == (fmu_dir / f"{m}.fmu").read_bytes()
         ssd = ET.fromstring(z.read("SystemStructure.ssd"))
         ssv = ET.fromstring(z.read("resources/plant.ssv"))
+        ctrl_ssv = ET.fromstring(z.read("resources/controller.ssv"))
     assert ssd.get("version") == "1.0" and ssd.get("name") == "PipeControlSystem"
     comps = {c.get("name"): c for c in ssd.findall("ssd:System/ssd:Elements/ssd:Component", NS)}
     assert {n: c.get("source") for n, c in comps.items()} == {
@@ -71,6 +72,10 @@ def test_ssp_holds_the_ssd_the_fmus_and_the_seed_case_parameters(ssp_file, fmu_d
     params = {p.get("name"): p[0] for p in ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
     assert {n: (e.tag.rpartition("}")[2], e.get("value")) for n, e in params.items()} == {
         "omega": ("Real", "1.0"), "U": ("Real", "0.5"), "piezo_stiffness": ("Boolean", "false")}
+    # the controller's nominal structure follows the plant's (its patch-basis coordinates are that structure's modes)
+    ctrl = {p.get("name"): (p[0].tag.rpartition("}")[2], p[0].get("value"))
+            for p in ctrl_ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
+    assert ctrl == {"piezo_stiffness": ("Boolean", "false")}
     assert load()[CASE].parameters == {"omega": 1.0, "U": 0.5, "piezo_stiffness": False}
 
 

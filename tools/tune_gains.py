@@ -24,7 +24,7 @@ set of ``fmu_controller/data/gains.json`` was found with, made repeatable:
 4. Constraints (a penalty): every closed-loop eigenvalue of every linearisation of step 1 has a
    continuous-time real part <= -0.15 1/s (seed-appendix) or <= -0.03 1/s (configurations with layer
    stiffness), or half the passive plant's own largest real part where that is less (in the patch basis the
-   layers' static shape gives a lateral mode near 462 rad/s with only -0.0013 1/s in full), for the gains scaled by 0.01, 0.1, 0.3, 0.6, 1 and 1.3 (saturation lowers the effective
+   first axial mode of full, 462 rad/s, has only -0.0013 1/s), for the gains scaled by 0.01, 0.1, 0.3, 0.6, 1 and 1.3 (saturation lowers the effective
    gain), and with the robust term's gain rho = 0.065 added to K_D (its largest value in a 100 s run).
 5. Search. Differential evolution (scipy, fixed seed) over log10 of one axial K_D, one axial Lambda and the
    n lateral K_D and n lateral Lambda entries. The adaptation parameters (gamma, epsilon0, K_epsilon, mu0)
@@ -246,7 +246,7 @@ def main(argv=None) -> int:
     print(f"{len(lins)} linearisations, basis {basis}, n = {n} ({time.perf_counter() - t0:.1f} s)", flush=True)
     v_max = tuning.params.v_max
     t_spin = tuning.params.t_spinup
-    bounds = [(-9, -1), (-5, 1)] + [(-4, 4)] * n + [(-3, 6)] * n
+    bounds = [(-9, -1), (-5, 1)] + [(-4, 6)] * n + [(-3, 6)] * n
     fargs = (n, lins, tuning, v_max, t_spin)
     res = differential_evolution(objective, bounds, args=fargs, maxiter=args.maxiter, popsize=args.popsize,
                                  seed=args.seed, tol=1e-8, polish=False, init="sobol")
