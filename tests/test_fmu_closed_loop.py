@@ -88,7 +88,7 @@ def runs_layers_1m(tmp_path_factory):
 @pytest.mark.parametrize("omega, U", SEED_CASES)
 def test_stiff_full_length_layers_reduce_the_tip_deflection_in_all_four_cases(runs_layers_1m, omega, U):
     """One gain set, all four seed cases, with the layers' own stiffness: peak and RMS after the spin-up at most
-    half the passive ones, within v_max (measured: 0.02-0.03 of the passive, 32-33 dB, at most 124 V)."""
+    half the passive ones, within v_max (measured: peak 46-51 dB below the passive, at most 126 V)."""
     common, _ = _layers_1m()
     assert common["piezo_x0"] == 0.0 and common["piezo_length"] == 1.0 and "piezo_stiffness" not in common
     controlled = runs_layers_1m[(omega, U, "AdaptiveRobustController")]

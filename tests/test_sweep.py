@@ -265,3 +265,17 @@ def test_stability_map_agrees_with_pipe_cosim_modes(capsys, fmu_dir, tmp_path):
         assert r["tip_over_length"] == abs(modes["equilibrium"]["tip_lateral"]) / 1.0  # L = 1 m
         assert bool(r["stable"]) == modes["stable"]
     assert {bool(r["stable"]) for r in rows} == {True, False}  # U = 30 m/s is past the flutter boundary
+
+
+def test_stability_map_reports_a_fold_instead_of_a_spurious_branch(capsys, fmu_dir, tmp_path):
+    """seed-appendix at omega = 2.5 rad/s: at U = 1 m/s an equilibrium connected to rest exists, at U = 6 m/s the
+    branch from rest folds first (docs/model.md section 9): that point is marked, with the fold's deflection."""
+    out = tmp_path / "fold"
+    code, _, err = sweep(capsys, "--stability-map", "--grid", "omega=2.5:2.5:1", "--grid", "U=1:6:2",
+                         "--out", str(out), "--fmu-dir", fmu_dir)
+    assert code == 0, err
+    rows = {float(r["U"]): r for r in read_table(out / "stability.csv")}
+    assert rows[1.0]["status"] == "ok" and float(rows[1.0]["equilibrium_tip_lateral"]) < 0
+    fold = rows[6.0]
+    assert fold["status"] == "no equilibrium" and "folds at lam" in fold["error"]
+    assert float(fold["equilibrium_tip_lateral"]) < -0.1  # lagging, beyond 0.1 L: where Newton went astray
