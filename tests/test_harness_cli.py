@@ -208,11 +208,12 @@ def build_controller(tmp_path, cls, out="v_a"):
 
 def test_own_controller_fmu_runs_through_controller(capsys, fmu_dir, tmp_path):
     fmu = build_controller(tmp_path, "TestLateralPController")
-    code, out, err = run(capsys, CASE, "--controller", str(fmu), "--stop", "0.5", "--set", "controller.gain=5000",
+    # q2[1] is the first mode's amplitude (patch basis), up to about 1e-4 m here: 5e5 V/m gives tens of volts
+    code, out, err = run(capsys, CASE, "--controller", str(fmu), "--stop", "0.5", "--set", "controller.gain=500000",
                          "--out", str(tmp_path / "out"), "--fmu-dir", fmu_dir)
     assert code == 0, err
     s = read_csv(tmp_path / "out" / CASE / "timeseries.csv")
-    expected = np.clip(5000.0 * s["q2[1]"], -100, 100)
+    expected = np.clip(500000.0 * s["q2[1]"], -100, 100)
     np.testing.assert_allclose(s["v_a[1]"], expected, atol=1e-9)
     np.testing.assert_allclose(s["v_a[2]"], -expected, atol=1e-9)
     assert np.abs(s["v_a[1]"]).max() > 1.0
@@ -270,7 +271,7 @@ def test_project_fmus_older_than_the_sources_are_rebuilt(capsys, fmu_dir, tmp_pa
     code, _, err = run(capsys, "appendix-w1-u0.5-passive", "--stop", "0.05", "--no-figures", "--out",
                        str(tmp_path / "out"), "--fmu-dir", str(dist))
     assert code == 0, err
-    assert "RotatingPipe.fmu is older than the sources" in err and "rebuilding it (n = 3)" in err
+    assert "RotatingPipe.fmu is older than the sources" in err and "rebuilding it (basis patch, n = 3)" in err
     assert (dist / "RotatingPipe.fmu").stat().st_mtime > 1e9
 
 
