@@ -27,7 +27,7 @@ PEAK_RATIO = 0.5
 PLANT_CONFIGURATION: dict = {"piezo_stiffness": False}
 
 #: Known physical limit, not a tuning problem: at omega = 2 rad/s, U = 1 m/s holding the steady Coriolis
-#: deflection needs ~603 V; with the 200 V limit held, the static bound is 0.69 of the passive peak (3.3 dB),
+#: deflection needs ~622 V; with the 200 V limit held, the static bound is 0.68 of the passive lag (3.4 dB),
 #: which PD and adaptive-robust both reach (fmu_controller/data/gains.json).
 AUTHORITY_LIMITED = {(2.0, 1.0)}
 
