@@ -203,6 +203,18 @@ def test_a_reference_like_fmu_passes_with_warnings_and_fails_under_strict(refere
     assert "2 passed, 2 failed (2 warnings, failed by --strict), 0 n/a; exit status 1" in out, out
 
 
+def test_fmi2warning_from_permitted_calls_is_a_warning(tmp_path, capsys):
+    fmu = _dahlquist(tmp_path, "STEP_WARNING")  # every successful fmi2DoStep returns fmi2Warning
+    status, lines, out = check(capsys, str(fmu), "--only", "sequence", "--only", "reset")
+    assert status == 0, out
+    mark, text = lines["FMI 2.0 call sequence"]
+    assert mark == "WARN" and "but 60 permitted calls returned fmi2Warning" in text, out  # 3 runs of 20 steps
+    assert "every call fmi2OK or fmi2Warning" in text, out
+    assert "the first fmi2DoStep ([logStatusWarning, status 1] a test warning after the step)" in text, out
+    assert lines["fmi2Reset restarts the FMU"][0] == "PASS", out  # the runs went on and were compared
+    assert check(capsys, str(fmu), "--only", "sequence", "--strict")[0] == 1
+
+
 def test_nan_and_nondeterminism_are_reported(faulty_fmu, capsys, monkeypatch):
     monkeypatch.setenv("PIPECOSIM_TEST_FAULT", "nan")
     status, lines, out = check(capsys, str(faulty_fmu), "--steps", "4", "--step", "0.5", "--only", "sequence",

@@ -191,7 +191,8 @@ class Exerciser:
         self.terminate(inst)
         self.free(inst)
         return (f"instantiate, setup, initialization, {self.n} steps of {self.h!r} s, reset, again, terminate, "
-                f"reset, again, terminate, free: every call fmi2OK ({count_text(self.parameters, 'parameter')} and "
+                f"reset, again, terminate, free: every call fmi2OK{' or fmi2Warning' if self.warnings else ''} "
+                f"({count_text(self.parameters, 'parameter')} and "
                 f"{count_text(self.inputs, 'input')} set to their start values"
                 + (f" or, {len(self.settings)} of them, to the --set values" if self.settings else "")
                 + f", {len(run1.reals[0]) + len(run1.others[0])} outputs read at every point)")

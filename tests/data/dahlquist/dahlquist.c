@@ -6,7 +6,8 @@
  * do: fmi2SetReal of the fixed parameter k and of the output x in Step Complete return fmi2OK (their
  * fmi2Functions.c allows fmi2SetReal in Step Complete, and their Dahlquist model.c checks k for Model
  * Exchange only and x not at all). FMI 2.0.4 forbids the importer those calls without obliging the FMU to
- * refuse them; everything else is as without the flag. */
+ * refuse them; everything else is as without the flag. With -DSTEP_WARNING every fmi2DoStep that succeeds
+ * returns fmi2Warning (FMI 2.0.4 section 2.1.3: things are not quite right, but the computation can continue). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -150,7 +151,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (n < 1) n = 1;
     for (int i = 0; i < n; i++) S->d.x += h / n * (-S->d.k * S->d.x + S->d.u);
     S->d.time = t + h;
+#ifdef STEP_WARNING
+    if (S->cb.logger) S->cb.logger(S->cb.componentEnvironment, S->name, fmi2Warning, "logStatusWarning",
+                                   "a test warning after the step");
+    return fmi2Warning;
+#else
     return fmi2OK;
+#endif
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { return fail(c, "fmi2CancelStep: no asynchronous steps"); }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* v) { return fail(c, "fmi2GetStatus: not supported"); }
