@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from fmu_support import MODELS, built_fmus
 
-from harness.check.catalog import CHECK_IDS, LABELS
+from harness.check.catalog import BEYOND, CATALOG, CHECK_IDS, EXIT, FORBIDDEN, LABELS, REQUIRED
 from harness.cli import main as cli_main
 
 FAULTY = '''
@@ -127,6 +127,14 @@ def check(capsys, *argv) -> tuple[int, dict[str, tuple[str, str]], str]:
             label = next(v for v in sorted(LABELS.values(), key=len, reverse=True) if m.group(2).startswith(v))
             lines[label] = (m.group(1).strip(), m.group(2)[len(label):])
     return status, lines, out
+
+
+def test_every_check_says_whose_obligation_it_grades():
+    for c in CATALOG + (EXIT,):
+        assert c.kind in (REQUIRED, FORBIDDEN, BEYOND), c
+        assert re.search(r"\b[1-4]\.\d(\.\d)?\b", c.basis), c  # a section of FMI 2.0.4
+    forbidden = {c.id for c in CATALOG if c.kind == FORBIDDEN}
+    assert forbidden == {c for c in CHECK_IDS if c.startswith("wrong-")} - {"wrong-value-reference"}
 
 
 def test_our_four_fmus_pass_every_check(fmus, capsys):

@@ -88,7 +88,8 @@ CATALOG = (
           "state; supported if canGetAndSetFMUstate and canSerializeFMUstate are true (4.3.1)"),
     Check("variable-steps", "variable communication steps", REQUIRED,
           "4.3.1 canHandleVariableCommunicationStepSize; 4.2.2: the slave must integrate until tc + hc. The "
-          "deviation bound is the checker's yardstick, not the standard's: exceeding it is a warning"),
+          "deviation bound is the checker's yardstick, not the standard's: exceeding it, or a non-finite output, is "
+          "a warning"),
     Check("finite", "finite outputs", BEYOND,
           "not in FMI 2.0.4 (2.2 forbids NAN and INF in the XML files only); 2.1.3: fmi2OK means all well, "
           "so a non-finite output returned with fmi2OK is reported as a warning"),

@@ -439,7 +439,8 @@ class Exerciser:
         run = runs[0]
         bad = [t for t, r in zip(run.times, run.reals) if not np.all(np.isfinite(r))]
         if bad:
-            raise CheckFailed(f"non-finite outputs with variable steps, first at t = {bad[0]!r} s")
+            raise CheckWarning(f"non-finite outputs with variable steps, first at t = {bad[0]!r} s (not required by "
+                               "FMI 2.0.4, as in the finite-outputs check)")
         sizes = np.diff(cs)
         head = f"{len(cs) - 1} steps of {sizes.min():g} h to {sizes.max():g} h to t = {self.t0 + cs[-1] * self.h!r} s"
         if not self.real_outputs:
