@@ -9,5 +9,25 @@ The plant's adapter (``fmu_plant.fmi``) and the controllers' (``fmu_controller.f
 neither the physics nor the control laws.
 """
 
+
+
+def _version() -> str:
+    """The project's version: the installed package's metadata (pyproject.toml is its one source)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("pipe-cosim")
+    except metadata.PackageNotFoundError:  # a source tree put on sys.path by hand: read pyproject.toml
+        import re
+        from pathlib import Path
+
+        pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
+        found = re.search(r'^version = "([^"]+)"', pyproject.read_text(), re.M) if pyproject.is_file() else None
+        return found.group(1) if found else "unknown"
+
+
+#: The project version. Inside an FMU this line is the literal version of the build (``pipe-cosim build``
+#: writes it), so an FMU reports the version it was built from, whatever is installed where it runs.
+VERSION = _version()
 #: Identifies this copy of the FMU code; every FMU reports it in its String variable ``fmu_code``.
-CODE_MARKER = "pipe-cosim 0.1.0"
+CODE_MARKER = f"pipe-cosim {VERSION}"

@@ -27,7 +27,7 @@ from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, F
                        Real, String)
 from pythonfmu.enums import Fmi2Status
 
-from fmu_common import CODE_MARKER
+from fmu_common import CODE_MARKER, VERSION
 from fmu_common import state as state_codec
 from fmu_common.ports import Port, PortError
 
@@ -75,7 +75,7 @@ class GuardedSlave(Fmi2Slave):
     expected_errors: ClassVar[tuple[type[Exception], ...]] = (ValueError,)
     author = "pipe-cosim developers"
     license = "MIT"
-    version = "0.1.0"
+    version = VERSION
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=1e-3)
 
     def __init__(self, **kwargs):

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 import zipfile
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from fmu_support import PLANT_COMPARED, PurePlant, built_fmus
 from fmu_plant import PlantParameters
 from harness.packaging.build import build_fmus
 
-MARKER_A = 'CODE_MARKER = "pipe-cosim 0.1.0"'
+MARKER_A = 'CODE_MARKER = f"pipe-cosim {VERSION}"'
 MARKER_B = 'CODE_MARKER = "pipe-cosim isolation copy B"'
 
 FOREIGN_SLAVE = '''
@@ -154,7 +155,8 @@ def test_each_fmu_uses_its_own_bundled_code(fmu_versions):
         return next(v.start for v in read_model_description(str(fmu)).modelVariables if v.name == "fmu_code")
 
     # each of our FMUs reports the code marker of the source it was built from and its own package
-    assert out["plant_a_code"] == code_package(fmu_versions["plant_a"]) and "pipe-cosim 0.1.0 [" in out["plant_a_code"]
+    assert out["plant_a_code"] == code_package(fmu_versions["plant_a"])
+    assert f"pipe-cosim {version('pipe-cosim')} [" in out["plant_a_code"]
     assert out["plant_b_code"] == code_package(fmu_versions["plant_b"])
     assert out["plant_b_code"].startswith("pipe-cosim isolation copy B [")
     assert out["ctrl_b_code"].startswith("pipe-cosim isolation copy B [")

@@ -41,7 +41,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from harness.packaging.description import MODEL_OPTIONS, documentation_page, extend_model_description
-from harness.packaging.metadata import BUNDLED_TOPS, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
+from harness.packaging.metadata import BUNDLED_TOPS, PROJECT_VERSION, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
 from harness.packaging.shim import INNER_LIBRARY, compile_status_shim
 
 
@@ -90,10 +90,20 @@ def _collect(source_root: Path, packages) -> dict[str, bytes]:
                 continue
             if f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data"):
                 files[rel.as_posix()] = f.read_bytes()
+    if "fmu_common/__init__.py" in files:  # the FMU reports the version it was built from
+        files["fmu_common/__init__.py"] = freeze_version(files["fmu_common/__init__.py"].decode("utf-8")).encode("utf-8")
     pfmu = _pythonfmu_dir()
     for f in sorted(pfmu.glob("*.py")):  # pythonfmu's Python package, as pythonfmu's builder bundles it
         files[f"pythonfmu/{f.name}"] = f.read_bytes()
     return files
+
+
+def freeze_version(source: str) -> str:
+    """``fmu_common/__init__.py`` with ``VERSION`` as the literal version of this build."""
+    line = "VERSION = _version()\n"
+    if source.count(line) != 1:
+        raise BuildError("fmu_common/__init__.py: expected one line 'VERSION = _version()' to write the version into")
+    return source.replace(line, f"VERSION = {PROJECT_VERSION!r}  # written by pipe-cosim build\n")
 
 
 def rewrite_imports(source: str, package: str, tops=BUNDLED_TOPS) -> str:
@@ -313,4 +323,5 @@ def add_build_arguments(parser) -> None:
     parser.add_argument("--out", default="dist", metavar="DIR", help="output directory (default dist/)")
     parser.add_argument("--model", action="append", choices=list(MODELS), metavar="NAME",
                         help="build only this FMU (repeatable): " + ", ".join(MODELS))
-    parser.add_argument("--cc", default=None, metavar="CC", help="C compiler for the FMI status shim (default: cc)")
+    parser.add_argument("--cc", default=None, metavar="CC",
+                        help="C compiler for the compiled parts (default: $CC, else cc or gcc on PATH)")

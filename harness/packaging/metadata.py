@@ -2,7 +2,7 @@
 """
 from __future__ import annotations
 
-PROJECT_VERSION = "0.1.0"
+from fmu_common import VERSION as PROJECT_VERSION  # noqa: F401 (re-exported) the package metadata's version
 #: What the bundled code needs besides the Python standard library (same bounds as pyproject.toml).
 REQUIREMENTS = ("numpy>=1.24", "scipy>=1.10")
 PYTHON_REQUIREMENT = ">=3.10"

@@ -3,14 +3,13 @@ runtime it records and its compilation with the system C compiler.
 """
 from __future__ import annotations
 
-import os
-import shutil
 import site
 import subprocess
 import sys
 import sysconfig
 from pathlib import Path
 
+from harness.packaging.compiler import NO_COMPILER, find_compiler
 from harness.packaging.metadata import BuildError
 
 SHIM_SOURCE = Path(__file__).with_name("native") / "fmi2_status_shim.c"
@@ -60,16 +59,15 @@ def compile_status_shim(work_dir: Path, compiler: str | None = None) -> Path | N
         print("pipe-cosim build: the FMI status shim is built on Linux only; linux64 gets pythonfmu's library",
               file=sys.stderr)
         return None
-    cc = compiler or os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        print("pipe-cosim build: warning: no C compiler (cc) found; the FMUs report errors as fmi2Discard/log "
-              "messages instead of fmi2Error", file=sys.stderr)
+    cc = find_compiler(compiler)
+    if cc is None:
+        print(f"pipe-cosim build: warning: {NO_COMPILER}", file=sys.stderr)
         return None
     import fmpy
 
     include = Path(fmpy.__file__).resolve().parent / "c-code"
     out = work_dir / "fmi2_status_shim.so"
-    cmd = [cc, "-O2", "-std=c99", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{include}"]
+    cmd = [*cc, "-O2", "-std=c99", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{include}"]
     cmd += [f"-D{name}={_c_string(value)}" for name, value in python_runtime().items()]
     cmd += [str(SHIM_SOURCE), "-o", str(out), "-ldl", "-lpthread"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
