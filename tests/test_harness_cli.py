@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmu_support import built_fmus
 
 from harness.cli import main
 from harness.cosim.recorder import read_csv
@@ -18,12 +17,6 @@ from harness.studies.scenarios import load
 
 CASE = "appendix-w1-u0.5-ar"
 TWIN = "appendix-w1-u0.5-passive"
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    fmus = built_fmus(tmp_path_factory)
-    return str(next(iter(fmus.values())).parent)
 
 
 def run(capsys, *args):

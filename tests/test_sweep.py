@@ -10,7 +10,6 @@ import os
 import signal
 
 import pytest
-from fmu_support import built_fmus
 
 from harness.cli import build_parser, main
 from harness.cosim.recorder import read_csv
@@ -21,12 +20,6 @@ from harness.sweep.table import read_table
 
 CASE = "appendix-w1-u0.5-ar"
 STOP = "1"
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    fmus = built_fmus(tmp_path_factory)
-    return str(next(iter(fmus.values())).parent)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,6 @@ connectors, nested systems, a start time other than 0) is rejected with a messag
 """
 from __future__ import annotations
 
-import math
 import shutil
 import tempfile
 import zipfile
@@ -25,6 +24,7 @@ from xml.etree import ElementTree as ET
 from harness.cosim.fmi import read_variables
 from harness.cosim.system import Connection
 from harness.errors import ScenarioError
+from harness.values import finite_number
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -83,15 +83,7 @@ def _attr(el, key: str, where: str) -> str:
 
 def _float(el, key: str, where: str, default=None):
     text = el.get(key)
-    if text is None:
-        return default
-    try:
-        value = float(text)
-    except ValueError:
-        raise SSPError(f"{where}: {key} = {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise SSPError(f"{where}: {key} = {text!r} is not accepted; accepted: a finite number")
-    return value
+    return default if text is None else finite_number(text, f"{where}: {key} =", SSPError)
 
 
 def _parameter_set(pset, where: str) -> list[tuple[str, object]]:

@@ -42,7 +42,7 @@ from xml.etree import ElementTree as ET
 
 from harness.packaging.description import MODEL_OPTIONS, documentation_page, extend_model_description
 from harness.packaging.metadata import BUNDLED_TOPS, PROJECT_VERSION, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
-from harness.packaging.shim import INNER_LIBRARY, compile_status_shim
+from harness.packaging.shim import INNER_LIBRARY, StatusShim, compile_status_shim
 
 
 @dataclass(frozen=True)
@@ -181,7 +181,7 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: Path | None = None) -> Path:
+              shim: StatusShim | None = None) -> Path:
     """Build one FMU into out_dir/<model>.fmu and return its path."""
     spec = MODELS[model]
     source_root = Path(source_root or default_source_root())
@@ -219,7 +219,8 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
         extend_model_description(xml, instance.ports, type(instance).description)
         ET.indent(xml)
         md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
-        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid, shim is not None)
+        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid,
+                                 shim.runtime if shim else None)
 
         binaries = _pythonfmu_dir() / "resources" / "binaries"
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -233,7 +234,7 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
                     z.write(f, "resources/" + f.relative_to(resources).as_posix())
             linux = binaries / "linux64" / INNER_LIBRARY
             if shim is not None:
-                z.write(shim, f"binaries/linux64/{model}.so")
+                z.write(shim.path, f"binaries/linux64/{model}.so")
                 z.write(linux, f"binaries/linux64/{INNER_LIBRARY}")
             elif linux.is_file():
                 z.write(linux, f"binaries/linux64/{model}.so")

@@ -8,7 +8,6 @@ from xml.etree import ElementTree as ET
 
 from harness.packaging.metadata import (AUTHOR, COPYRIGHT, LICENSE, PROJECT_VERSION, PYTHON_REQUIREMENT, REQUIREMENTS,
                                         SEED, BuildError)
-from harness.packaging.shim import python_runtime
 
 #: The co-simulation capability flags of our Python FMUs (pythonfmu's ``to_xml`` options).
 MODEL_OPTIONS = {"needsExecutionTool": True, "canHandleVariableCommunicationStepSize": True,
@@ -99,13 +98,14 @@ def extend_model_description(root: ET.Element, ports, description: str) -> ET.El
 
 # ---------------------------------------------------------------------------------------------------
 # documentation page
-def _runtime_html(shim: bool) -> str:
-    """The documentation's paragraph on importers without Python of their own (C/C++ tools)."""
-    if not shim:
+def _runtime_html(runtime: dict[str, str] | None) -> str:
+    """The documentation's paragraph on importers without Python of their own (C/C++ tools); ``runtime``: what
+    the status shim records (``shim.python_runtime``), None for a build without the shim."""
+    if runtime is None:
         return ("<p>This build has no status shim: a C/C++ importer must load libpython with global visibility "
                 "before it loads the FMU (for example with <code>LD_PRELOAD</code>).</p>")
     e = html.escape
-    rt = python_runtime()
+    rt = runtime
     lib = rt["PIPECOSIM_LIBPYTHON_PATH"] or "none (this Python has no shared libpython)"
     sites = "".join(f"<li><code>{e(d)}</code></li>" for d in rt["PIPECOSIM_SITE_DIRS"].split(":") if d)
     return f"""<h3>C/C++ importers (Linux)</h3>
@@ -126,7 +126,9 @@ Python 3 installation directory on <code>PATH</code>), and numpy and scipy must 
 win64 binary is built by PythonFMU's project and not tested by pipe-cosim.</p>"""
 
 
-def documentation_page(model: str, instance, ports, n_modes: int, tag: str, guid: str, shim: bool) -> str:
+def documentation_page(model: str, instance, ports, n_modes: int, tag: str, guid: str,
+                       runtime: dict[str, str] | None) -> str:
+    shim = runtime is not None
     e = html.escape
     groups: dict[str, list] = {}
     for p in ports:
@@ -176,7 +178,7 @@ build; constant variable <code>n_modes</code>). GUID <code>{e(guid)}</code>; bun
 the FMU carries its own copy of the project code and of PythonFMU's Python package. Binaries: linux64
 {"(pythonfmu library behind the pipe-cosim status shim)" if shim else "(pythonfmu library)"}, win64 (pythonfmu
 library).</p>
-{_runtime_html(shim)}
+{_runtime_html(runtime)}
 <h2>Behaviour</h2>
 <ul>
 <li>Default experiment: start {de.start_time} s, stop {de.stop_time} s, step {de.step_size} s; variable

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import site
 import subprocess
+from dataclasses import dataclass
 import sys
 import sysconfig
 from pathlib import Path
@@ -53,7 +54,15 @@ def _c_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
-def compile_status_shim(work_dir: Path, compiler: str | None = None) -> Path | None:
+@dataclass(frozen=True)
+class StatusShim:
+    """A compiled status shim and the Python runtime it records (found once per build)."""
+
+    path: Path
+    runtime: dict[str, str]
+
+
+def compile_status_shim(work_dir: Path, compiler: str | None = None) -> StatusShim | None:
     """Compile the FMI status shim for linux64; None where that is not possible (reason on stderr)."""
     if not sys.platform.startswith("linux"):
         print("pipe-cosim build: the FMI status shim is built on Linux only; linux64 gets pythonfmu's library",
@@ -68,11 +77,12 @@ def compile_status_shim(work_dir: Path, compiler: str | None = None) -> Path | N
     include = Path(fmpy.__file__).resolve().parent / "c-code"
     out = work_dir / "fmi2_status_shim.so"
     cmd = [*cc, "-O2", "-std=c99", "-shared", "-fPIC", "-fvisibility=hidden", f"-I{include}"]
-    cmd += [f"-D{name}={_c_string(value)}" for name, value in python_runtime().items()]
+    runtime = python_runtime()
+    cmd += [f"-D{name}={_c_string(value)}" for name, value in runtime.items()]
     cmd += [str(SHIM_SOURCE), "-o", str(out), "-ldl", "-lpthread"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise BuildError(f"compiling the FMI status shim failed ({' '.join(cmd)}):\n{proc.stderr}")
-    return out
+    return StatusShim(out, runtime)
 
 

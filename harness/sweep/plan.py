@@ -14,6 +14,7 @@ import numpy as np
 
 from harness.cosim.timing import whole_steps
 from harness.errors import ScenarioError
+from harness.values import finite_number
 from harness.studies import metrics as metrics_mod
 from harness.studies.run import check_run_options, fmu_path, with_run_options
 from harness.studies.scenarios import Scenario, load
@@ -52,13 +53,7 @@ class Uncertain:
 
 
 def _number(text: str, what: str, spec: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise SweepError(f"{spec}: {what} {text!r} is not a number") from None
-    if not math.isfinite(x):
-        raise SweepError(f"{spec}: {what} {text!r} is not accepted; accepted: a finite number")
-    return x
+    return finite_number(text, f"{spec}: {what}", SweepError)
 
 
 def parse_grid(text: str) -> Axis:
