@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     from harness.check.command import add_check_arguments
 
     check = sub.add_parser("check", help="load and exercise FMI 2.0 co-simulation FMUs in child processes: "
-                                         "a pass/fail line per check")
+                                         "a PASS/FAIL/WARN line per check (--strict fails warnings)")
     add_check_arguments(check)
     from harness.sweep.command import add_sweep_arguments
 
