@@ -94,6 +94,7 @@ class GuardedSlave(Fmi2Slave):
         self._mode = "instantiated"  # -> initialization -> stepping -> terminated
         self._failed: str | None = None
         self._start_time = 0.0
+        self._stop_time: float | None = None  # stopTime of fmi2SetupExperiment, when the importer defined one
         self._time = 0.0
         self._get_plans: dict[tuple, Any] = {}  # vr list -> output_reader(...) or None
         self._set_plans: dict[tuple, Any] = {}  # vr list -> input names or None
@@ -337,7 +338,9 @@ class GuardedSlave(Fmi2Slave):
         self._error(f"{call}: refused in mode {self._mode!r}; accepted: {accepted}")
         return True
 
-    def setup_experiment(self, start_time=0.0, *args, **kwargs):
+    def setup_experiment(self, start_time=0.0, stop_time=None, *args, **kwargs):
+        """``stop_time`` is None unless the importer defined one (stopTimeDefined); then no step may end past
+        it (FMI 2.0.4 section 2.1.6: "the FMU has to return fmi2Error")."""
         if self._refused_in_mode("fmi2SetupExperiment", "after fmi2Instantiate or fmi2Reset, before "
                                  "fmi2EnterInitializationMode", "instantiated"):
             return
@@ -346,7 +349,12 @@ class GuardedSlave(Fmi2Slave):
             t0 = float(start_time)
             if not math.isfinite(t0):
                 raise PortError(f"startTime = {t0!r} is not accepted; accepted: a finite time in s")
+            t1 = None if stop_time is None else float(stop_time)
+            if t1 is not None and not (math.isfinite(t1) and t1 >= t0):
+                raise PortError(f"stopTime = {t1!r} s is not accepted; accepted: a finite time >= startTime = "
+                                f"{t0!r} s")
             self._start_time = self._time = t0
+            self._stop_time = t1
         self._guarded("fmi2SetupExperiment", action)
 
     def enter_initialization_mode(self, *args, **kwargs):
@@ -382,6 +390,10 @@ class GuardedSlave(Fmi2Slave):
         if not (math.isfinite(t) and abs(t - self._time) <= 1e-9 * max(1.0, abs(t), abs(self._time))):
             return (f"currentCommunicationPoint = {t!r} s is not accepted; accepted: the FMU's "
                     f"time {self._time!r} s (the end of the previous step or of a restored state)")
+        stop = self._stop_time
+        if stop is not None and t + h > stop + 1e-9 * max(1.0, abs(stop)):
+            return (f"the step would end at {t + h!r} s, past stopTime = {stop!r} s of fmi2SetupExperiment; "
+                    f"accepted: steps that end at or before stopTime")
         return None
 
     def do_step(self, current_time, step_size, *args, **kwargs) -> bool:
@@ -405,7 +417,8 @@ class GuardedSlave(Fmi2Slave):
         try:
             return copy.deepcopy({
                 "format": state_codec.FORMAT, "guid": str(self.guid), "model": self.modelName, "mode": self._mode,
-                "start_time": self._start_time, "time": self._time, "failed": self._failed,
+                "start_time": self._start_time, "stop_time": self._stop_time, "time": self._time,
+                "failed": self._failed,
                 "values": self._values, "core": self.capture() if self._mode in ("stepping", "terminated") else None,
             })
         except Exception as exc:
@@ -434,6 +447,7 @@ class GuardedSlave(Fmi2Slave):
         try:
             self._values = s["values"]
             self._mode, self._start_time, self._time = s["mode"], s["start_time"], s["time"]
+            self._stop_time = s.get("stop_time")
             self._failed = s["failed"]
             self.restore(s["core"])
         except self.expected_errors as exc:

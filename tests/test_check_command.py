@@ -134,7 +134,7 @@ def test_every_check_says_whose_obligation_it_grades():
         assert c.kind in (REQUIRED, FORBIDDEN, BEYOND), c
         assert re.search(r"\b[1-4]\.\d(\.\d)?\b", c.basis), c  # a section of FMI 2.0.4
     forbidden = {c.id for c in CATALOG if c.kind == FORBIDDEN}
-    assert forbidden == {c for c in CHECK_IDS if c.startswith("wrong-")} - {"wrong-value-reference"}
+    assert forbidden == {c for c in CHECK_IDS if c.startswith("wrong-")} - {"wrong-value-reference", "wrong-past-stop-time"}
 
 
 def test_our_four_fmus_pass_every_check(fmus, capsys):
@@ -175,9 +175,12 @@ def test_a_sound_foreign_fmu_without_state_functions(faulty_fmu, capsys, monkeyp
     assert lines["wrong call: fmi2Get*/fmi2Set* of a wrong value reference"] == (
         "FAIL", ": valueReference 2 (no variable has it) read: fmi2GetReal returned fmi2Fatal; expected fmi2Error (a "
                 "wrong call, not a broken FMU: after fmi2Fatal the instance cannot even be reset)"), out
+    # and (section 2.1.6) fmi2Error for a step past a defined stopTime: a plain pythonfmu slave ignores stopTime
+    assert lines["wrong call: fmi2DoStep past a defined stopTime"] == (
+        "FAIL", ": fmi2DoStep returned fmi2OK; expected fmi2Error"), out
     assert [label for label, (mark, _) in lines.items() if mark == "FAIL"] == [
-        "wrong call: fmi2Get*/fmi2Set* of a wrong value reference"], out
-    assert status == 1 and "Faulty.fmu: 6 passed, 1 failed, 8 warnings, 3 n/a" in out, out
+        "wrong call: fmi2Get*/fmi2Set* of a wrong value reference", "wrong call: fmi2DoStep past a defined stopTime"], out
+    assert status == 1 and "Faulty.fmu: 6 passed, 2 failed, 8 warnings, 3 n/a" in out, out
 
 
 def test_a_foreign_c_fmu_passes_every_check(c_fmu, capsys):

@@ -223,3 +223,37 @@ def test_controller_nominal_patch_outside_the_pipe_fails_the_initialisation(fmus
     inst.set(piezo_x0=0.95)
     expect_error(inst, inst.fmu.exitInitializationMode, "parameter 'piezo_x0' = 0.95", "lies on the pipe")
     inst.close()
+
+
+# -- the experiment's stop time ------------------------------------------------------------------------------
+@pytest.mark.parametrize("model", ["RotatingPipe", "AdaptiveRobustController", "PassiveController"])
+def test_a_step_past_the_defined_stop_time_is_an_error(fmus, model):
+    """FMI 2.0.4 section 2.1.6: with stopTimeDefined, a step past stopTime returns fmi2Error; steps that end on
+    it (up to round-off of the summed steps) are fine, and the instance stays usable through fmi2Reset."""
+    inst = Instance(fmus[model], "stop")
+    try:
+        inst.fmu.setupExperiment(startTime=0.0, stopTime=0.003)
+        inst.fmu.enterInitializationMode()
+        inst.fmu.exitInitializationMode()
+        t = 0.0
+        for _ in range(3):  # 0.1 + 0.1 + 0.1 ms style round-off: 3 x 1e-3 lands on 0.003 within an ulp or two
+            inst.fmu.doStep(t, 1e-3)
+            t += 1e-3
+        expect_error(inst, lambda: inst.fmu.doStep(t, 1e-3), "past stopTime = 0.003 s", "at or before stopTime")
+        inst.fmu.reset()
+        inst.fmu.setupExperiment(startTime=0.0)  # no stop time: any number of steps
+        inst.fmu.enterInitializationMode()
+        inst.fmu.exitInitializationMode()
+        for k in range(5):
+            inst.fmu.doStep(k * 1e-3, 1e-3)
+    finally:
+        inst.close()
+
+
+def test_a_stop_time_before_the_start_is_an_error(fmus):
+    inst = Instance(fmus["PassiveController"], "stop")
+    try:
+        expect_error(inst, lambda: inst.fmu.setupExperiment(startTime=1.0, stopTime=0.5),
+                     "stopTime = 0.5 s is not accepted", "accepted: a finite time >= startTime = 1.0 s")
+    finally:
+        inst.close()

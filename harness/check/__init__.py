@@ -25,6 +25,8 @@ Checks (the ids are the ``--only`` names):
                afterwards. The standard does not prescribe the FMU's answer, so any other is a warning.
 ``wrong-value-reference`` fmi2GetReal and fmi2SetReal of a value reference no variable has, and fmi2SetReal
                of a Real constant: fmi2Error is required (section 2.1.2), then fmi2Reset and a normal start.
+``wrong-past-stop-time`` stopTime = t0 + 2 h defined, two steps to it, a third past it: fmi2Error is required
+               (section 2.1.6), then fmi2Reset and a normal start.
 ``state``      fmi2GetFMUstate at t1, steps to t2, fmi2SetFMUstate, the same steps again: bit-identical.
 ``serialize``  the state at t1 serialized, deserialized into a fresh instance, stepped to t2: bit-identical
                to the original instance's continuation.

@@ -80,6 +80,10 @@ CATALOG = (
           "2.1.2: a function called with a wrong fmi2ValueReference (for example, setting a constant with "
           "fmi2SetReal) has to return fmi2Error; 2.1.3: after fmi2Error, fmi2Reset must be called (4.2.4: "
           "allowed in the error state)"),
+    Check("wrong-past-stop-time", "wrong call: fmi2DoStep past a defined stopTime", REQUIRED,
+          "2.1.6 fmi2SetupExperiment: if stopTimeDefined = fmi2True, stopTime is the final value of the "
+          "independent variable, and if the environment tries to compute past stopTime the FMU has to return "
+          "fmi2Error"),
     Check("state", "fmi2GetFMUstate/fmi2SetFMUstate round trip", REQUIRED,
           "2.1.8: fmi2SetFMUstate makes a copied state the actual FMU state, to continue the simulation from "
           "it; supported if canGetAndSetFMUstate is true (4.3.1)"),

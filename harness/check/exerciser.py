@@ -98,9 +98,10 @@ class Exerciser:
             inst.fmu.component = None
         inst.close()
 
-    def start(self, inst, t0: float | None = None) -> None:
-        """Setup, initialization with every parameter and input at its start value."""
-        inst.setup_experiment(self.t0 if t0 is None else t0)
+    def start(self, inst, t0: float | None = None, stop: float | None = None) -> None:
+        """Setup (with ``stop`` as a defined stopTime, if given), initialization with every parameter and input
+        at its start value."""
+        inst.setup_experiment(self.t0 if t0 is None else t0, stop)
         inst.enter_initialization_mode()
         names = self.parameters + self.inputs
         inst.set_values({n: self.value(n) for n in names + [n for n in self.settings if n not in names]})
@@ -338,6 +339,16 @@ class Exerciser:
             calls.append(f"fmi2SetReal of the constant {c.name}")
         return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
                 "afterwards")
+
+    def check_wrong_past_stop_time(self):
+        """Setup with stopTime = t0 + 2 h, two steps of h (they end on stopTime), then one more: fmi2Error."""
+        stop = self.t0 + 2 * self.h
+
+        def to_the_stop_time(inst):
+            self.start(inst, stop=stop)
+            self.steps(inst, [0, 1, 2])
+        return (f"stopTime = {stop!r} s defined: two steps of {self.h!r} s to it returned fmi2OK, "
+                + self._wrong(to_the_stop_time, "fmi2DoStep", stop, self.h, 1))
 
     def _needs(self, *flags):
         missing = [f for f in flags if not self.caps[f]]

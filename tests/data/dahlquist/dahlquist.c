@@ -15,7 +15,7 @@
 #include "fmi2Functions.h"
 
 enum { INSTANTIATED = 1, INITIALIZATION = 2, STEPPING = 4, TERMINATED = 8, ANY = 15 };
-typedef struct { double time, x, k, u; int state; } Data;
+typedef struct { double time, x, k, u, stop; int state, stop_defined; } Data;
 typedef struct { Data d; fmi2CallbackFunctions cb; char name[128]; } Instance;
 
 #define S ((Instance*)c)
@@ -26,7 +26,10 @@ static fmi2Status fail(fmi2Component c, const char* what)
 }
 #define ALLOW(mask, what) do { if (!(S->d.state & (mask))) return fail(c, what ": illegal call sequence"); } while (0)
 
-static void defaults(Data* d) { d->time = 0.0; d->x = 1.0; d->k = 1.0; d->u = 0.0; d->state = INSTANTIATED; }
+static void defaults(Data* d)
+{
+    d->time = 0.0; d->x = 1.0; d->k = 1.0; d->u = 0.0; d->stop = 0.0; d->stop_defined = 0; d->state = INSTANTIATED;
+}
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char* fmi2GetVersion(void) { return fmi2Version; }
@@ -50,6 +53,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
 {
     ALLOW(INSTANTIATED, "fmi2SetupExperiment");
     S->d.time = start;
+    S->d.stop_defined = stopDefined != 0;
+    S->d.stop = stop;
     return fmi2OK;
 }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
@@ -147,6 +152,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     ALLOW(STEPPING, "fmi2DoStep");
     if (!(h > 0)) return fail(c, "fmi2DoStep: the step size must be > 0");
     if (fabs(t - S->d.time) > 1e-9 * fmax(1.0, fabs(t))) return fail(c, "fmi2DoStep: t is not the FMU's time");
+    if (S->d.stop_defined && t + h > S->d.stop + 1e-9 * fmax(1.0, fabs(S->d.stop)))
+        return fail(c, "fmi2DoStep: the step would end past stopTime"); /* FMI 2.0.4 section 2.1.6 */
     int n = (int)ceil(h / 0.01 - 1e-9);
     if (n < 1) n = 1;
     for (int i = 0; i < n; i++) S->d.x += h / n * (-S->d.k * S->d.x + S->d.u);
