@@ -29,6 +29,7 @@
 #define PK_NCH 2          /* voltage channels: layer on the +j side, layer on the -j side */
 #define PK_NSCALARS 6     /* runtime scalars a term's monomial is made of (PK_S_*) */
 #define PK_TERM_INTS 10   /* ints per term record (PK_T_*) */
+#define PK_MAX_MONO 64    /* monomials per model */
 #define PK_MSG_LEN 256    /* a message buffer of this size always suffices */
 
 /* status codes */
