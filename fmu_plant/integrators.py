@@ -6,16 +6,25 @@ the state by h with the actuator voltages held constant (zero-order hold) over t
   Newton iterations on the acceleration with an exact (complex-step) tangent that is reused while it
   keeps converging fast (docs/model.md, "Integrator").
 - ``ScipyReference``: adaptive scipy ``solve_ivp`` on the first-order form, for verification.
+
+``NewmarkIntegrator(..., backend="auto" | "numpy" | "c")``: "c" runs the same algorithm in the compiled
+kernel (fmu_plant/kernel, ``KernelNewmarkIntegrator``), "numpy" in ``PipeModel``; "auto" (default, or
+``$PIPE_COSIM_BACKEND``) uses the kernel when it can be built or loaded and numpy otherwise (with one
+warning saying why). Both keep the same state (``get_state``/``set_state`` dicts are interchangeable).
 """
 from __future__ import annotations
 
 import copy
+import ctypes
 import math
+import os
+import warnings
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from .errors import DivergenceError, InputError
+from .kernel import binding as _kb
 from .model import PipeModel
 
 _EPS = float(np.finfo(float).eps)
@@ -122,8 +131,15 @@ class NewmarkIntegrator(Integrator):
     the truncation error), or when the correction is at the round-off level of q (steady states).
     """
 
+    backend = "numpy"
+
+    def __new__(cls, model=None, *args, backend: str = "auto", **kwargs):
+        if cls is NewmarkIntegrator and resolve_backend(backend, model) == "c":
+            return super().__new__(KernelNewmarkIntegrator)
+        return super().__new__(cls)
+
     def __init__(self, model, t0=0.0, q0=None, qd0=None, beta=0.25, gamma=0.5,
-                 rtol=1e-10, atol=1e-15, max_iter=25):
+                 rtol=1e-10, atol=1e-15, max_iter=25, backend="auto"):
         super().__init__(model, t0, q0, qd0)
         self.beta, self.gamma = beta, gamma
         self.rtol = rtol
@@ -237,6 +253,171 @@ class ScipyReference(Integrator):
         self.v_a = v
         self.qdd = self._consistent_acceleration(v, left=True)
         self._check_state()
+
+
+BACKENDS = ("auto", "numpy", "c")
+BACKEND_ENV = "PIPE_COSIM_BACKEND"
+_warned: set = set()
+
+
+def resolve_backend(backend: str, model: PipeModel | None = None) -> str:
+    """"numpy" or "c" for a requested backend (module docstring); "c" raises if the kernel is unavailable."""
+    if backend not in BACKENDS:
+        raise InputError(f"backend {backend!r} is not accepted; accepted: one of {', '.join(BACKENDS)}")
+    if backend == "auto":
+        backend = os.environ.get(BACKEND_ENV, "auto") or "auto"
+        if backend not in BACKENDS:
+            raise InputError(f"${BACKEND_ENV} = {backend!r} is not accepted; accepted: one of {', '.join(BACKENDS)}")
+        if backend == "auto":
+            if _kb.library() is None:
+                reason = _kb.unavailable_reason()
+                if reason not in _warned:
+                    _warned.add(reason)
+                    warnings.warn(f"pipe kernel unavailable, using the numpy model (slower): {reason}",
+                                  RuntimeWarning, stacklevel=3)
+                return "numpy"
+            if model is not None and model.n > _kb.MAX_MODES:
+                return "numpy"
+            return "c"
+    if backend == "c" and _kb.library() is None:
+        raise _kb.KernelUnavailable(_kb.unavailable_reason() or "the kernel library is not loaded")
+    return backend
+
+
+class KernelNewmarkIntegrator(NewmarkIntegrator):
+    """``NewmarkIntegrator`` run by the compiled kernel (pk_newmark_step): the same algorithm, predictor,
+    tangent refresh rules, acceptance test, restarts and messages, so trajectories agree with the numpy
+    backend to round-off. The state lives in a ``pk_newmark`` struct; q, qd, qdd, v_a read as copies."""
+
+    backend = "c"
+
+    def __init__(self, model, t0=0.0, q0=None, qd0=None, beta=0.25, gamma=0.5,
+                 rtol=1e-10, atol=1e-15, max_iter=25, backend="c"):
+        self._s = _kb.PkNewmark()
+        self._sref = ctypes.byref(self._s)
+        self._msg = ctypes.create_string_buffer(_kb.MSG_LEN)
+        self._flow = _kb.PkInputs()
+        self._flow_ref = ctypes.byref(self._flow)
+        self._attach(model)
+        m = model.ndof
+        q0 = np.zeros(m) if q0 is None else np.array(q0, dtype=float)
+        qd0 = np.zeros(m) if qd0 is None else np.array(qd0, dtype=float)
+        if q0.shape != (m,) or qd0.shape != (m,):
+            raise InputError(f"q0 and qd0 must have {m} entries; got {q0.size} and {qd0.size}")
+        lib = self._lib
+        lib.pk_newmark_init(self._km.ref, self._sref, float(t0), q0.ctypes.data_as(_kb._DP),
+                            qd0.ctypes.data_as(_kb._DP))
+        s = self._s
+        s.beta, s.gamma, s.rtol, s.atol, s.max_iter = beta, gamma, rtol, atol * model.params.L, max_iter
+        self._restart()
+        self._STATE = Integrator._STATE + ("_damping_part", "_tangent_h", "_slow_steps")
+
+    def _attach(self, model: PipeModel) -> None:
+        self.model = model
+        self._km = km = _kb.kernel_model(model)
+        self._lib = km.lib
+        self._c_step = km.lib.pk_newmark_step
+        self._flow.U = model.params.U
+        n = model.ndof
+        self._views = {k: np.ctypeslib.as_array(getattr(self._s, k))[:n] for k in ("q", "qd", "qdd")}
+        self._views["v_a"] = np.ctypeslib.as_array(self._s.v_a)
+        self._dp = np.ctypeslib.as_array(self._s.damping_part)[:n * n].reshape(n, n)
+
+    def _restart(self) -> None:
+        """qdd consistent with the model at t (hub right limit) and the held voltages; tangent dropped."""
+        km, s = self._km, self._s
+        _, Om, Omd = km.hub_motion(s.t)
+        inp = km.inputs(Om, Omd, list(s.v_a), self.model.params.U)
+        self._check(self._lib.pk_newmark_restart(km.ref, self._sref, ctypes.byref(inp), self._msg, _kb.MSG_LEN))
+
+    def _check(self, rc: int, v=None) -> None:
+        if rc == _kb.PK_OK:
+            return
+        text = self._msg.value.decode()
+        if rc == _kb.PK_EINPUT:
+            if v is not None:
+                self.model.check_voltages(v)  # the numpy model's own message
+            raise InputError(text)
+        raise DivergenceError(text)
+
+    # -- state as attributes (copies) -------------------------------------------------------------------
+    t = property(lambda self: self._s.t, lambda self, v: setattr(self._s, "t", float(v)))
+    q = property(lambda self: self._views["q"].copy(), lambda self, v: self._set("q", v))
+    qd = property(lambda self: self._views["qd"].copy(), lambda self, v: self._set("qd", v))
+    qdd = property(lambda self: self._views["qdd"].copy(), lambda self, v: self._set("qdd", v))
+    v_a = property(lambda self: self._views["v_a"].copy(), lambda self, v: self._set("v_a", v))
+    newton_iterations = property(lambda self: self._s.newton_iterations)
+    tangent_updates = property(lambda self: self._s.tangent_updates)
+    beta = property(lambda self: self._s.beta)
+    gamma = property(lambda self: self._s.gamma)
+    rtol = property(lambda self: self._s.rtol)
+    atol = property(lambda self: self._s.atol)
+    max_iter = property(lambda self: self._s.max_iter)
+
+    def _set(self, name, value) -> None:
+        view = self._views[name]
+        value = np.asarray(value, dtype=float)
+        if value.shape != view.shape:
+            raise InputError(f"{name} must have {view.size} entries; got {value.size}")
+        view[:] = value
+
+    def get_state(self) -> dict:
+        s = self._s
+        return {"t": s.t, "q": self.q, "qd": self.qd, "qdd": self.qdd, "v_a": self.v_a,
+                "_damping_part": self._dp.copy() if s.has_tangent else None,
+                "_tangent_h": s.tangent_h if s.tangent_h != 0.0 else None, "_slow_steps": s.slow_steps}
+
+    def set_state(self, state: dict) -> None:
+        s = self._s
+        for k, v in state.items():
+            if k not in self._STATE:
+                raise InputError(f"unknown integrator state entry {k!r}; accepted: {', '.join(self._STATE)}")
+            if k == "_damping_part":
+                s.has_tangent = v is not None
+                if v is not None:
+                    self._dp[:] = v
+            elif k == "_tangent_h":
+                s.tangent_h = 0.0 if v is None else float(v)
+            elif k == "_slow_steps":
+                s.slow_steps = int(v)
+            else:
+                setattr(self, k, v)
+
+    def continue_on(self, model: PipeModel) -> None:
+        self._attach(model)
+        self._restart()
+
+    # -- stepping ------------------------------------------------------------------------------------------
+    def step(self, h: float, v_a=None) -> None:
+        if not (isinstance(h, (float, int, np.floating)) and math.isfinite(h) and h > 0):
+            raise InputError(f"step size h = {h!r} is not accepted; accepted: a finite number > 0 s")
+        flow = self._flow
+        if v_a is None:
+            flow.v_a[0] = flow.v_a[1] = 0.0
+        else:
+            v = v_a if isinstance(v_a, np.ndarray) and v_a.shape == (2,) else np.asarray(v_a, float).reshape(-1)
+            if v.shape != (2,):
+                self.model.check_voltages(v)  # raises with the entry count
+            flow.v_a[0], flow.v_a[1] = v[0], v[1]
+        rc = self._c_step(self._km.ref, self._km.hub_ref, self._sref, h, self._flow_ref, self._msg, _kb.MSG_LEN)
+        if rc:
+            self._check(rc, None if v_a is None else v)
+
+    def advance(self, t_end: float, h_max: float, v_a=None) -> None:
+        span = t_end - self.t
+        if not np.isfinite(span) or span < 0:
+            raise InputError(f"end time {t_end!r} is before the current time {self.t!r}")
+        if span == 0:
+            return
+        if not (isinstance(h_max, (float, int, np.floating)) and math.isfinite(h_max) and h_max > 0):
+            return super().advance(t_end, h_max, v_a)  # the numpy path's errors
+        k = max(1, int(np.ceil(span / h_max - 1e-9)))
+        h = span / k
+        for _ in range(k):
+            self.step(h, v_a)
+
+    def _step(self, h, v):
+        raise NotImplementedError("the kernel integrator steps in C (pk_newmark_step)")
 
 
 INTEGRATORS = {"newmark": NewmarkIntegrator, "scipy": ScipyReference}
