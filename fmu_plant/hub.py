@@ -9,6 +9,7 @@ seconds". Profiles (docs/model.md):
 - ``ramp``: constant angular acceleration omega/T for t < T; the jumps of Omega_dot at 0 and T excite
   residual vibration.
 - ``constant``: Omega = omega from t = 0.
+- ``input``: the hub motion is set from outside, piece by piece (``PipeModel.set_inputs``); not handled here.
 """
 from __future__ import annotations
 
@@ -44,4 +45,6 @@ def hub_motion(t: float, omega: float, t_spinup: float, profile: str = "smooth",
         if t < T or (left and t == T):
             return omega * t * t / (2.0 * T), omega * t / T, omega / T
         return omega * (T / 2.0 + (t - T)), omega, 0.0
-    raise ValueError(f"spinup_profile {profile!r} is not accepted; accepted: smooth, ramp, constant")
+    if profile == "input":
+        raise ValueError("spinup_profile 'input' takes the hub motion from PipeModel.set_inputs, not from hub_motion")
+    raise ValueError(f"spinup_profile {profile!r} is not accepted; accepted: smooth, ramp, constant, input")

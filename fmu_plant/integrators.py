@@ -37,7 +37,7 @@ class Integrator:
         """qdd with R(q, qd, qdd) = 0 at the current time (hub right limit unless ``left``)."""
         hub = self.model.hub(self.t, left)
         zero = np.zeros(self.model.ndof)
-        f = self.model.residual(self.q, self.qd, zero, hub.Omega, hub.Omega_dot, v_a)
+        f = self.model.residual(self.q, self.qd, zero, hub.Omega, hub.Omega_dot, v_a, hub.U, hub.U_dot, hub.F_tip)
         return np.linalg.solve(self.model.mass_matrix(self.q), -f)
 
     def step(self, h: float, v_a=None) -> None:
@@ -103,7 +103,8 @@ class Integrator:
 
     def continue_on(self, model: PipeModel) -> None:
         """Carry the current motion over to a rebuilt model (e.g. after a tunable parameter changed):
-        keep t, q, qd and the held voltages, and make qdd consistent with the new model."""
+        keep t, q, qd, the held voltages and the driven inputs, and make qdd consistent with the new model."""
+        model.inputs = self.model.inputs
         self.model = model
         self.qdd = self._consistent_acceleration(self.v_a)
 
@@ -141,7 +142,8 @@ class NewmarkIntegrator(Integrator):
         self._damping_part = None  # the tangent belongs to the old model
 
     def _refresh_tangent(self, q, qd, a, hub, v, h):
-        T = self.model.newmark_tangent(q, qd, a, hub.Omega, hub.Omega_dot, v, self.beta * h * h, self.gamma * h)
+        T = self.model.newmark_tangent(q, qd, a, hub.Omega, hub.Omega_dot, v, self.beta * h * h, self.gamma * h,
+                                       hub.U, hub.U_dot, hub.F_tip)
         self._damping_part = T - self.model.mass_matrix(q)
         self._tangent_h = h
         self.tangent_updates += 1
@@ -150,7 +152,8 @@ class NewmarkIntegrator(Integrator):
         """Keep qdd consistent with the forcing at the step start (second order with jumping inputs).
 
         The residual is linear in v_a and qdd, so a voltage jump dv changes the consistent acceleration
-        by exactly -M(q)^-1 K_pea dv. At a jump of Omega_dot the acceleration is recomputed.
+        by exactly -M(q)^-1 K_pea dv. At a jump of Omega_dot or another driven input (``model.hub_breakpoints``)
+        the acceleration is recomputed.
         """
         model = self.model
         if self.t in model.hub_breakpoints:
@@ -175,7 +178,7 @@ class NewmarkIntegrator(Integrator):
         refreshed = False
         for iteration in range(1, self.max_iter + 1):
             q1 = q_pred + bh2 * a
-            r = model.residual(q1, qd_pred + gh * a, a, hub.Omega, hub.Omega_dot, v)
+            r = model.residual(q1, qd_pred + gh * a, a, hub.Omega, hub.Omega_dot, v, hub.U, hub.U_dot, hub.F_tip)
             da = tangent_inv @ r
             a = a - da
             self.newton_iterations += 1
@@ -221,7 +224,7 @@ class ScipyReference(Integrator):
         m = self.model.ndof
         q, qd = y[:m], y[m:]
         hub = self.model.hub(t, left=t > self._t_start)  # inside (t_start, t_end]: left limit
-        f = self.model.residual(q, qd, np.zeros(m), hub.Omega, hub.Omega_dot, v)
+        f = self.model.residual(q, qd, np.zeros(m), hub.Omega, hub.Omega_dot, v, hub.U, hub.U_dot, hub.F_tip)
         return np.concatenate([qd, np.linalg.solve(self.model.mass_matrix(q), -f)])
 
     def _step(self, h, v):

@@ -19,7 +19,9 @@ tables, with no Python loop over quadrature points:
 - conservative follower work W_c of seed Eq. 12;
 - the discharge work of seed Eq. 13, with the end's absolute velocity (default) or the relative one;
 - elastic energy of seed Eqs. 8 and 10 (piezo stiffness switchable), electromechanical coupling of
-  each layer as its own voltage channel (seed Eqs. 15-17).
+  each layer as its own voltage channel (seed Eqs. 15-17);
+- driven inputs (docs/model.md section 11): a time-varying flow U(t) (the unsteady-flow term
+  U_dot sum M_f J^T tau), a tip force F_tip along +j, and the hub torque from the angular momentum.
 
 Every term is a polynomial in (q, qd, qdd), so complex-step differentiation gives exact Jacobians.
 """
@@ -37,9 +39,29 @@ from .parameters import PlantParameters
 
 
 class HubState(NamedTuple):
+    """The externally driven quantities at a time t: hub motion, flow and the tip force."""
+
     theta: float  # hub angle (rad)
     Omega: float  # hub speed (rad/s)
     Omega_dot: float  # hub acceleration (rad/s^2)
+    U: float = 0.0  # flow velocity relative to the pipe (m/s)
+    U_dot: float = 0.0  # its rate (m/s^2)
+    F_tip: float = 0.0  # lateral force at the tip along +j (N)
+
+
+class InputSegment(NamedTuple):
+    """Inputs set at t0 and used from t0 on: the rates and F_tip are held, the hub speed and the flow
+    velocity ramp with their held rates, Omega(t) = Omega + Omega_dot (t - t0), U(t) = U + U_dot (t - t0),
+    theta(t) = theta0 + Omega (t - t0) + Omega_dot (t - t0)^2 / 2 (docs/model.md section 11)."""
+
+    t0: float = 0.0
+    theta0: float = 0.0
+    Omega: float = 0.0
+    Omega_dot: float = 0.0
+    U: float = 0.0
+    U_dot: float = 0.0
+    F_tip: float = 0.0
+    jumped: bool = False  # some input differs from the previous segment's value at t0 (restart there)
 
 
 def _section(p: PlantParameters, xi: np.ndarray, xa: float, xb: float):
@@ -150,7 +172,10 @@ class PipeModel:
             self.capacitance = 0.0
 
         self._U = p.U
-        self._MU = p.fluid_mass_per_length * p.U
+        self._M = p.fluid_mass_per_length
+        self._hub_input = p.spinup_profile == "input"
+        self._flow_input = p.flow_profile == "input"
+        self.inputs = InputSegment(U=p.U)  # until set_inputs: hub at rest (input profile), U from params
         self._absolute_end = p.end_velocity == "absolute"
         self._zero_v = np.zeros(self.N_CHANNELS)
         self._tip_rows = np.zeros((2, 2 * n))  # (s(L), w2(L)) = _tip_rows @ q
@@ -161,17 +186,57 @@ class PipeModel:
 
     # ------------------------------------------------------------------------------------------
     def hub(self, t: float, left: bool = False) -> HubState:
-        """Hub state at t (right limit at a jump of Omega_dot, left limit with ``left=True``)."""
-        p = self.params
-        return HubState(*hub_motion(t, p.omega, p.t_spinup, p.spinup_profile, left))
+        """The driven quantities at t: hub motion (right limit at a jump of Omega_dot, left limit with
+        ``left=True``), flow velocity and rate, tip force. With the ``input`` profiles they come from the
+        segment of ``set_inputs`` (at its start t0 the left limit is that segment's value too)."""
+        p, seg = self.params, self.inputs
+        if self._hub_input:
+            tau = t - seg.t0
+            theta = seg.theta0 + tau * (seg.Omega + 0.5 * seg.Omega_dot * tau)
+            Om, Omd = seg.Omega + seg.Omega_dot * tau, seg.Omega_dot
+        else:
+            theta, Om, Omd = hub_motion(t, p.omega, p.t_spinup, p.spinup_profile, left)
+        if self._flow_input:
+            return HubState(theta, Om, Omd, seg.U + seg.U_dot * (t - seg.t0), seg.U_dot, seg.F_tip)
+        return HubState(theta, Om, Omd, self._U, 0.0, seg.F_tip)
+
+    def set_inputs(self, t0: float, Omega: float = 0.0, Omega_dot: float = 0.0, U: float | None = None,
+                   U_dot: float = 0.0, F_tip: float = 0.0) -> None:
+        """Drive the model from outside from t0 on (until the next call).
+
+        Omega, Omega_dot are used with ``spinup_profile = input``, U, U_dot with ``flow_profile = input``
+        (U None: the parameter U), F_tip (N, along +j at the tip) always. The rates and F_tip are held, the
+        speeds ramp with their rates (``InputSegment``). Where a value differs from the previous segment's
+        at t0, t0 becomes a breakpoint: the integrators restart there with a consistent acceleration.
+        """
+        U = self.params.U if U is None else U
+        for name, value in (("t0", t0), ("Omega", Omega), ("Omega_dot", Omega_dot), ("U", U), ("U_dot", U_dot),
+                            ("F_tip", F_tip)):
+            if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)):
+                raise InputError(f"{name} = {value!r} is not accepted; accepted: a finite number")
+        if U < 0:
+            raise InputError(f"U = {U!r} m/s is not accepted; accepted: a finite number in [0, inf) m/s "
+                             "(the flow leaves at the free end)")
+        old = self.hub(t0)
+        new = InputSegment(float(t0), old.theta, float(Omega), float(Omega_dot), float(U), float(U_dot),
+                           float(F_tip))
+        self.inputs = new
+        now = self.hub(t0)
+        self.inputs = new._replace(jumped=(now.Omega, now.Omega_dot, now.U, now.U_dot, now.F_tip)
+                                   != (old.Omega, old.Omega_dot, old.U, old.U_dot, old.F_tip))
 
     @property
     def hub_breakpoints(self) -> tuple[float, ...]:
-        """Times at which Omega_dot jumps (integrators stop and restart there)."""
+        """Times at which Omega_dot or another driven input jumps (integrators stop and restart there)."""
+        if self.inputs.jumped:
+            return tuple(sorted({*self._breakpoints, self.inputs.t0}))
         return self._breakpoints
 
-    def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
+    def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None, U=None, U_dot=0.0, F_tip=0.0):
         """Generalised force imbalance R (2n,) of the equations of motion; zero along a motion.
+
+        U is the flow velocity (None: the parameter U), U_dot its rate (the unsteady-flow term
+        U_dot sum M_f J^T tau, docs/model.md section 4), F_tip a lateral tip force along +j (N).
 
         This is the hot path of every integrator step, so the field values it needs are formed by two
         matrix products: phi-weighted (linear) and G-weighted (the s-w2 coupling of seed Eq. 7). With
@@ -201,8 +266,11 @@ class PipeModel:
         F1 = FF[:, 0] - Om2 * self._b_rx
         F2 = FF[:, 1] + Omd * self._b_rx - dot(max_, Gq) + Om2 * dot(self._K_cf, q2)
 
-        if self._MU != 0.0:
-            U, MU, Mw = self._U, self._MU, self._Mw
+        if U is None:
+            U = self._U
+        MU = self._M * U
+        if MU != 0.0:
+            Mw = self._Mw
             d, dd = dot(self.D, np.array((q2, q2d)).T).T  # w2', d/dt w2' at the pipe points
             vBx = Y[:K, 2]
             vBy = Y[:K, 3] + Om * self._Xin[:K]
@@ -222,6 +290,14 @@ class PipeModel:
             else:
                 F2 = F2 + (MU * (dot(self.P_tip, q2d) + U * dL)) * self.P_tip
 
+        if U_dot != 0.0 and self._M != 0.0:
+            # unsteady flow: d/dt of the fluid momentum term gives U_dot sum M_f J^T tau, tau = (1 - w2'^2/2, w2')
+            d = dot(self.D, q2)
+            fx = (U_dot * self._Mw) * (1.0 - 0.5 * d * d)
+            F1 = F1 + dot(self._PT, fx)
+            F2 = F2 + dot(self._PT, (U_dot * self._Mw) * d) - dot(fx, Gq[:K])
+        if F_tip != 0.0:
+            F2 = F2 - F_tip * self.P_tip  # generalised force of F_tip j at x = L: F_tip dw2(L)/dq2
         F = np.concatenate((F1, F2)) + dot(self.K_elastic, q)
         if self._has_damping:
             F = F + dot(self._K_damp, qd)
@@ -242,7 +318,7 @@ class PipeModel:
         out[n:, n:] = self._M_rigid + B.T @ Gq
         return out
 
-    def jacobians(self, q, qd, qdd, Omega, Omega_dot, v_a=None):
+    def jacobians(self, q, qd, qdd, Omega, Omega_dot, v_a=None, U=None, U_dot=0.0, F_tip=0.0):
         """Exact (dR/dq, dR/dqd, dR/dqdd) by complex-step differentiation (R is polynomial)."""
         h = 1e-30
         m = self.ndof
@@ -253,11 +329,11 @@ class PipeModel:
                 args = [np.asarray(q, complex), np.asarray(qd, complex), np.asarray(qdd, complex)]
                 args[which] = args[which].copy()
                 args[which][j] += 1j * h
-                J[:, j] = self.residual(*args, Omega, Omega_dot, v_a).imag / h
+                J[:, j] = self.residual(*args, Omega, Omega_dot, v_a, U, U_dot, F_tip).imag / h
             out.append(J)
         return tuple(out)
 
-    def newmark_tangent(self, q, qd, qdd, Omega, Omega_dot, v_a, beta_h2, gamma_h):
+    def newmark_tangent(self, q, qd, qdd, Omega, Omega_dot, v_a, beta_h2, gamma_h, U=None, U_dot=0.0, F_tip=0.0):
         """dR/da for q = q_pred + beta h^2 a, qd = qd_pred + gamma h a (one complex residual per column)."""
         h = 1e-30
         m = self.ndof
@@ -268,7 +344,8 @@ class PipeModel:
         for j in range(m):
             e = np.zeros(m, complex)
             e[j] = 1j * h
-            T[:, j] = self.residual(q + beta_h2 * e, qd + gamma_h * e, qdd + e, Omega, Omega_dot, v_a).imag / h
+            T[:, j] = self.residual(q + beta_h2 * e, qd + gamma_h * e, qdd + e, Omega, Omega_dot, v_a,
+                                    U, U_dot, F_tip).imag / h
         return T
 
     # ------------------------------------------------------------------------------------------
@@ -291,6 +368,56 @@ class PipeModel:
     def lateral_shape(self, q, x) -> np.ndarray:
         """w2 at the given positions x (m)."""
         return _basis.evaluate(self._funcs, np.asarray(x, float) / self.params.L) @ q[self.n:]
+
+    def angular_momentum(self, q, qd, Omega, U=None):
+        """H = dT/dOmega (kg m^2/s): angular momentum about the spin axis of the pipe, the fluid inside
+        (moving with the pipe plus U tau), the layers and the tip mass; sum mu (p x v_B) + U sum M_f (p x tau).
+        Works on complex arguments (hub_torque differentiates it by a complex step)."""
+        n = self.n
+        U = self._U if U is None else U
+        Pin, mu = self._Pin, self._mu_in
+        q2, q2d = q[n:], qd[n:]
+        Gq = (self._Gin2 @ q2).reshape(self.K + 1, n)
+        px = self._Xin + Pin @ q[:n] - 0.5 * (Gq @ q2)
+        py = Pin @ q2
+        vx = Pin @ qd[:n] - Gq @ q2d - Omega * py
+        vy = Pin @ q2d + Omega * px
+        H = mu @ (px * vy - py * vx)
+        if U != 0.0 and self._M != 0.0:
+            d = self.D @ q2
+            K = self.K
+            H = H + U * (self._Mw @ (px[:K] * d - py[:K] * (1.0 - 0.5 * d * d)))
+        return H
+
+    def hub_torque(self, q, qd, qdd, Omega, Omega_dot, U=None, U_dot=0.0, F_tip=0.0) -> float:
+        """Torque (N m) about the spin axis that the hub applies to the pipe and everything it carries
+        (pipe, fluid inside, layers, tip mass; not the hub's own inertia), positive in the sense of Omega.
+
+        The generalised force of the hub angle (docs/model.md section 11): Lagrange's equation in theta,
+        d/dt dT/dOmega = Q_hub + Q_discharge + F_tip (r + L + w1(L)), with the open-system discharge term
+        over both ends, -[M U (v + U tau) . (k x p)]_0^L (the angular momentum the fluid carries out minus
+        what it brings in at the root). The discharge is taken with the absolute end velocity whatever
+        ``end_velocity`` says (the physical angular-momentum flux). dH/dt is the exact directional
+        derivative of the polynomial H by one complex step along (qd, qdd, Omega_dot, U_dot).
+        """
+        U = self._U if U is None else U
+        h = 1e-30
+        dH = self.angular_momentum(np.asarray(q) + 1j * h * np.asarray(qd), np.asarray(qd) + 1j * h * np.asarray(qdd),
+                                   Omega + 1j * h * Omega_dot, U + 1j * h * U_dot).imag / h
+        n = self.n
+        q2 = q[n:]
+        w1L = float(self.P_tip @ q[:n] - 0.5 * (q2 @ self.G_tip @ q2))
+        pxL, pyL = self.params.r_hub + self.params.L + w1L, float(self.P_tip @ q2)
+        torque = float(dH) - F_tip * pxL
+        if U != 0.0 and self._M != 0.0:
+            q2d = qd[n:]
+            vxL = float(self.P_tip @ qd[:n] - (self.G_tip @ q2) @ q2d) - Omega * pyL
+            vyL = float(self.P_tip @ q2d) + Omega * pxL
+            dL = float(self.D_tip @ q2)
+            out = (vyL + U * dL) * pxL - (vxL + U * (1.0 - 0.5 * dL * dL)) * pyL
+            r = self.params.r_hub
+            torque += self._M * U * (out - Omega * r * r)  # at the root p = (r, 0), v = (0, Omega r), tau = i
+        return torque
 
     def jacobi_integral(self, q, qd, Omega) -> float:
         """Rotating-frame energy T2 - T0 + V; conserved for U = 0, constant Omega, no damping/control."""

@@ -12,7 +12,8 @@ from typing import Any, Mapping
 
 from .errors import ParameterError
 
-SPINUP_PROFILES = ("smooth", "ramp", "constant")
+SPINUP_PROFILES = ("smooth", "ramp", "constant", "input")
+FLOW_PROFILES = ("constant", "input")
 END_VELOCITIES = ("absolute", "relative")
 
 
@@ -84,8 +85,11 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     _spec("U", "m/s", "Flow velocity of the fluid relative to the pipe", 0.0),
     _spec("omega", "rad/s", "Final hub angular velocity reached after the spin-up", None),
     _spec("t_spinup", "s", "Duration of the spin-up from rest to omega", 0.0, low_open=True),
-    _spec("spinup_profile", "", "Hub speed profile: smooth (default), ramp (constant acceleration) or constant",
+    _spec("spinup_profile", "", "Hub speed profile: smooth (default), ramp (constant acceleration), constant, or "
+          "input (Omega and Omega_dot set from outside, PipeModel.set_inputs; the FMU's Omega_in, Omega_dot_in)",
           choices=SPINUP_PROFILES, kind="choice"),
+    _spec("flow_profile", "", "Flow velocity: constant (U, default) or input (U and U_dot set from outside, "
+          "PipeModel.set_inputs; the FMU's U_in, U_dot_in)", choices=FLOW_PROFILES, kind="choice"),
     _spec("m_tip", "kg", "Tip mass at x = L (decision: 0.1 kg)", 0.0),
     _spec("piezo_x0", "m", "Distance from the root to the start of the piezo patch; patch must end at or before L",
           0.0),
@@ -129,6 +133,7 @@ class PlantParameters:
     omega: float = 1.0
     t_spinup: float = 8.0
     spinup_profile: str = "smooth"
+    flow_profile: str = "constant"
     m_tip: float = 0.1
     piezo_x0: float = 0.4
     piezo_length: float = 0.2

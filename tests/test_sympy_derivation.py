@@ -15,7 +15,11 @@ sections 2-2.3) with sympy, without using any of the numerical machinery of ``fm
 - electric enthalpy H = - sum_c int_layer_c e31 (v_c/h_p) (s' - z w2'') dV
   - 1/2 sum_c int_layer_c eps33 (v_c/h_p)^2 dV; the coupling is dH/dq, the open-circuit sensor voltage
   is the root of dH/dv_c = 0 (zero collected charge Q_c = -dH/dv_c = (1/h_p) int D dV);
-- Kelvin-Voigt damping beta * Hess(V) qd.
+- Kelvin-Voigt damping beta * Hess(V) qd;
+- a time-varying flow velocity U(t): the Lagrange operator's d/dt also differentiates U (rate U_dot), which
+  gives the unsteady-flow terms; a tip force F along +j does the virtual work F delta w2(L);
+- the hub torque: Lagrange's equation in the hub angle, d/dt(dT/dOmega) minus the open-system discharge
+  work over both ends, -[M U (v_B + U tau) . (k x p)]_0^L, minus the moment of the tip force.
 
 Every x- and z-integral is of a polynomial and is taken exactly over the rationals (sympy's sparse
 polynomial rings); the Lagrange operator d/dt(dT/dqd) is applied with the chain rule in the symbols
@@ -116,7 +120,7 @@ class Derivation:
     def __init__(self, n, L, r_hub, x0, Lp, b, h, r_out):
         self.n = n
         names = (["x", "z"] + [f"q_{j}" for j in range(2 * n)] + [f"qd_{j}" for j in range(2 * n)]
-                 + [f"qdd_{j}" for j in range(2 * n)] + ["Om", "Omd", "v_0", "v_1"] + list(MATERIAL))
+                 + [f"qdd_{j}" for j in range(2 * n)] + ["Om", "Omd", "v_0", "v_1", "Ud", "F"] + list(MATERIAL))
         R, *g = ring(",".join(names), QQ)
         self.R, self.names = R, names
         self.index = {nm: i for i, nm in enumerate(names)}
@@ -127,6 +131,7 @@ class Derivation:
         qd = [G[f"qd_{j}"] for j in range(2 * n)]
         qdd = [G[f"qdd_{j}"] for j in range(2 * n)]
         Om, Omd = G["Om"], G["Omd"]
+        Ud, F = G["Ud"], G["F"]  # flow rate dU/dt, tip force along +j
         v = [G["v_0"], G["v_1"]]
         mu_p, M, m_tip, rho_p = G["mu_p"], G["M"], G["m_tip"], G["rho_p"]
         EA, EI, E_p, e31, eps33, U, beta = (G[k] for k in ("EA", "EI", "E_p", "e31", "eps33", "U", "beta"))
@@ -134,8 +139,8 @@ class Derivation:
         zero = QQ(0)
 
         def dot(f):
-            """Total time derivative by the chain rule (q, qd, Omega are the time-dependent symbols)."""
-            out = f.diff(Om) * Omd
+            """Total time derivative by the chain rule (q, qd, Omega, U are the time-dependent symbols)."""
+            out = f.diff(Om) * Omd + f.diff(U) * Ud
             for j in range(2 * n):
                 out += f.diff(q[j]) * qd[j] + f.diff(qd[j]) * qdd[j]
             return out
@@ -212,6 +217,8 @@ class Derivation:
             "follower_Wc": [-Wc.diff(q[j]) for j in range(2 * n)],
             "piezo": [H_pz.diff(q[j]) for j in range(2 * n)],
         }
+        w2L_ = _at(R, w2, ix, LL)
+        parts["tip_force"] = [-F * w2L_.diff(q[j]) for j in range(2 * n)]  # virtual work F delta w2(L)
         K_el = [[V.diff(q[j]).diff(q[k]) for k in range(2 * n)] for j in range(2 * n)]
         parts["damping"] = [beta * sum((K_el[j][k] * qd[k] for k in range(2 * n)), R.zero)
                             for j in range(2 * n)]
@@ -225,6 +232,19 @@ class Derivation:
                          for j in range(2 * n)],
             "relative": [M * U * (w2dL + U * w2pL) * w2L.diff(q[j]) for j in range(2 * n)],
         }
+
+        # hub torque: generalised force of the hub angle theta (T depends on theta only through Omega)
+        w2p0 = _at(R, w2p, ix, zero)
+        flux = []
+        for xe in (zero, LL):
+            px, py = QQ(r_hub) + xe + _at(R, w1, ix, xe), _at(R, w2, ix, xe)
+            ux = _at(R, vBx, ix, xe) + U * (1 - half * _at(R, w2p, ix, xe) ** 2)
+            uy = _at(R, vBy, ix, xe) + U * _at(R, w2p, ix, xe)
+            flux.append(M * U * (px * uy - py * ux))  # angular momentum flux (p x (v_B + U tau))_z
+        H = self.T.diff(Om)
+        self.angular_momentum = _Compiled(H)
+        self.hub_torque = _Compiled(dot(H) + flux[1] - flux[0] - F * (QQ(r_hub) + LL + w1L))
+        self.root_slope = _Compiled(w2p0)
 
         comp = self._compile
         self.parts = {k: comp(p) for k, p in parts.items()}
@@ -254,7 +274,7 @@ class Derivation:
         return [_Compiled(p) for p in vec]
 
     # -- numerical evaluation ------------------------------------------------------------------
-    def values(self, mat: dict, q, qd, qdd, Om, Omd, v_a) -> np.ndarray:
+    def values(self, mat: dict, q, qd, qdd, Om, Omd, v_a, Ud=0.0, F=0.0) -> np.ndarray:
         vals = np.zeros(len(self.names))
         n2 = 2 * self.n
         for j in range(n2):
@@ -263,6 +283,7 @@ class Derivation:
             vals[self.index[f"qdd_{j}"]] = qdd[j]
         vals[self.index["Om"]] = Om
         vals[self.index["Omd"]] = Omd
+        vals[self.index["Ud"]], vals[self.index["F"]] = Ud, F
         vals[self.index["v_0"]], vals[self.index["v_1"]] = v_a
         for k in MATERIAL:
             vals[self.index[k]] = mat[k]
@@ -363,6 +384,7 @@ ACTIVE = {  # contributions that must be nonzero (and resolved by the tolerance)
     "discharge_end": lambda p: p.U != 0,
     "piezo": lambda p: p.piezo_length > 0,
     "damping": lambda p: p.damping_beta != 0,
+    "tip_force": lambda p: None,  # F = 0 in these states: test_unsteady_flow_and_tip_force
 }
 
 
@@ -547,3 +569,63 @@ def test_derived_properties_match_primitive_formulas():
     assert math.isclose(p.piezo_mass_per_length, 2 * p.piezo_rho * b * h, rel_tol=1e-14)
     assert math.isclose(p.piezo_EA, 2 * p.piezo_E * b * h, rel_tol=1e-14)
     assert math.isclose(p.piezo_EI, 2 * p.piezo_E * b * ((r + h) ** 3 - r**3) / 3, rel_tol=1e-12)
+
+
+def _driven_states(n: int, seed: int):
+    """random_states plus a flow rate U_dot and a tip force F (their own generator)."""
+    rng = np.random.default_rng(seed + 99)
+    for st in random_states(n, seed):
+        yield dict(st, U_dot=rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 3.0),
+                   F_tip=rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 10.0))
+
+
+@pytest.mark.parametrize("n", MODES)
+@pytest.mark.parametrize("case", ["default", "relative_end", "no_flow", "bare", "geometry"])
+def test_unsteady_flow_and_tip_force(case, n):
+    """R with U_dot and F_tip against the symbolic Lagrange equations in which d/dt also differentiates
+    U; the difference R(U_dot, F) - R(0, 0) isolates the unsteady-flow and tip-force terms."""
+    p = CASES[case]
+    d = derivation_for(p, n)
+    model = PipeModel(p, n, basis="seed")
+    mat = material(p)
+    resolved = 0.0
+    for st in _driven_states(n, _case_seed(case, n) + 11):
+        args = (st["q"], st["qd"], st["qdd"], st["Omega"], st["Omega_dot"], st["v_a"])
+        vals = d.values(mat, *args, st["U_dot"], st["F_tip"])
+        parts = d.residual_parts(vals, p.end_velocity)
+        got = model.residual(*args, U=p.U, U_dot=st["U_dot"], F_tip=st["F_tip"])
+        tol = _tolerance(parts)
+        assert np.all(np.abs(got - sum(parts.values())) <= tol), (case, n, got, sum(parts.values()), tol)
+        base = d.residual_parts(d.values(mat, *args), p.end_velocity)
+        exp = sum(parts.values()) - sum(base.values())
+        got_d = got - model.residual(*args)
+        assert np.all(np.abs(got_d - exp) <= tol), (case, n, got_d, exp, tol)
+        # the unsteady-flow term is seen (its size is M U_dot int phi ~ 1 against tol ~ 1e-9 .. 1e-5)
+        unsteady = parts["fluid_U1"] - base["fluid_U1"]
+        resolved = max(resolved, np.max(np.abs(unsteady) / tol))
+        assert np.max(np.abs(parts["tip_force"]) / tol) > 1e2
+    assert resolved > 1e2, resolved
+
+
+@pytest.mark.parametrize("n", MODES)
+@pytest.mark.parametrize("case", ["default", "relative_end", "no_flow", "bare", "geometry"])
+def test_hub_torque_and_angular_momentum(case, n):
+    """hub_torque = d/dt dT/dOmega + [M U (v_B + U tau) x p]_0^L - F_tip (r + L + w1(L)), symbolic, at random
+    states with every input nonzero (the discharge always with the absolute velocity)."""
+    p = CASES[case]
+    d = derivation_for(p, n)
+    model = PipeModel(p, n, basis="seed")
+    mat = material(p)
+    for st in _driven_states(n, _case_seed(case, n) + 13):
+        args = (st["q"], st["qd"], st["qdd"], st["Omega"], st["Omega_dot"], st["v_a"])
+        vals = d.values(mat, *args, st["U_dot"], st["F_tip"])
+        H = d.angular_momentum(vals)
+        got_H = model.angular_momentum(st["q"], st["qd"], st["Omega"])
+        assert abs(got_H - H) <= RTOL * abs(H), (got_H, H)
+        exp = d.hub_torque(vals)
+        got = model.hub_torque(st["q"], st["qd"], st["qdd"], st["Omega"], st["Omega_dot"], U=p.U,
+                               U_dot=st["U_dot"], F_tip=st["F_tip"])
+        # scale: the rigid-body part I Omega_dot is one of the largest pieces
+        scale = max(abs(exp), abs(model.angular_momentum(0 * st["q"], 0 * st["qd"], 1.0) * st["Omega_dot"]))
+        assert abs(got - exp) <= RTOL * scale, (case, n, got, exp)
+        assert d.root_slope(vals) == 0.0  # clamped root: tau(0) = i, used by the model's root flux
