@@ -1,0 +1,316 @@
+"""``pipe-cosim build``: package the plant and the controllers as FMI 2.0 co-simulation FMUs.
+
+Each FMU is a pythonfmu FMU assembled here rather than by ``pythonfmu build``, because three things
+must differ from what pythonfmu writes:
+
+1. Module isolation (NTNU-IHB/PythonFMU#228). pythonfmu puts an FMU's ``resources`` on ``sys.path`` and
+   imports its modules by name, so two FMUs bundling same-named modules silently share the first copy.
+   Here all bundled code (``fmu_plant``, ``fmu_controller`` as needed, and pythonfmu's own Python package)
+   lives in one package ``pipecosim_<tag>``, ``<tag>`` a hash of the bundled files and the build options,
+   and every absolute import of those packages is rewritten to the prefixed name. The entry module
+   ``<Model>_<tag>.py`` (named in ``slavemodule.txt``) imports the slave class from there. Different code
+   gets different names; identical code may be shared harmlessly.
+2. FMI status. pythonfmu's native layer can only return fmi2OK, fmi2Discard or fmi2Fatal for Python
+   code. On Linux the FMU's binary is a small C shim (``harness/packaging/native/fmi2_status_shim.c``, compiled with
+   the system C compiler) in front of pythonfmu's library: it turns an error the Python side logs into
+   the call's fmi2Error. Without a C compiler, and on win64 (pythonfmu's DLL as is), errors still come
+   with their log message but as fmi2Discard (fmi2DoStep) or not at all (fmi2Set*).
+3. The model description is pythonfmu's ``to_xml()`` extended with UnitDefinitions, TypeDefinitions
+   (enumerations), units and ranges on variables, ModelStructure Outputs/InitialUnknowns with their
+   dependencies, exact (repr) start values, the model's description and capability flags, all from the
+   same ``Port`` list the slave uses at run time.
+
+The FMU also carries ``resources/requirements.txt`` and ``documentation/index.html`` (ports, parameters,
+units, defaults, sources).
+
+The model description and documentation page are in ``description``, the status shim in ``shim``, the
+project metadata in ``metadata``.
+"""
+from __future__ import annotations
+
+import ast
+import hashlib
+import importlib
+import os
+import sys
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from harness.packaging.description import MODEL_OPTIONS, documentation_page, extend_model_description
+from harness.packaging.metadata import BUNDLED_TOPS, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
+from harness.packaging.shim import INNER_LIBRARY, compile_status_shim
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    name: str
+    module: str  # dotted module of the slave class (project-relative)
+    cls: str
+    packages: tuple[str, ...]
+
+
+MODELS: dict[str, ModelSpec] = {m.name: m for m in (
+    ModelSpec("RotatingPipe", "fmu_plant.fmi.plant", "RotatingPipeSlave", ("fmu_common", "fmu_plant")),
+    ModelSpec("AdaptiveRobustController", "fmu_controller.fmu", "AdaptiveRobustControllerSlave",
+              ("fmu_common", "fmu_plant", "fmu_controller")),
+    ModelSpec("PDController", "fmu_controller.fmu", "PDControllerSlave", ("fmu_common", "fmu_plant", "fmu_controller")),
+    ModelSpec("PassiveController", "fmu_controller.fmu", "PassiveControllerSlave",
+              ("fmu_common", "fmu_plant", "fmu_controller")),
+)}
+
+
+# ---------------------------------------------------------------------------------------------------
+# bundled code
+def default_source_root() -> Path:
+    import fmu_plant
+
+    return Path(fmu_plant.__file__).resolve().parent.parent
+
+
+def _pythonfmu_dir() -> Path:
+    import pythonfmu
+
+    return Path(pythonfmu.__file__).resolve().parent
+
+
+def _collect(source_root: Path, packages) -> dict[str, bytes]:
+    """Relative path -> content of every file to bundle: the packages' .py and data/*.json, pythonfmu's .py."""
+    files: dict[str, bytes] = {}
+    for pkg in packages:
+        root = source_root / pkg
+        if not (root / "__init__.py").is_file():
+            raise BuildError(f"package {pkg!r} not found under {source_root}")
+        for f in sorted(root.rglob("*")):
+            rel = f.relative_to(source_root)
+            if "__pycache__" in rel.parts or not f.is_file():
+                continue
+            if f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data"):
+                files[rel.as_posix()] = f.read_bytes()
+    pfmu = _pythonfmu_dir()
+    for f in sorted(pfmu.glob("*.py")):  # pythonfmu's Python package, as pythonfmu's builder bundles it
+        files[f"pythonfmu/{f.name}"] = f.read_bytes()
+    return files
+
+
+def rewrite_imports(source: str, package: str, tops=BUNDLED_TOPS) -> str:
+    """Rewrite absolute imports of the bundled top-level packages to ``package.<top>`` (relative ones stay)."""
+    tree = ast.parse(source)
+    data = source.encode("utf-8")
+    starts = [0]
+    for line in data.splitlines(keepends=True):
+        starts.append(starts[-1] + len(line))
+    edits = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and \
+                node.module.split(".")[0] in tops:
+            names = ", ".join(a.name + (f" as {a.asname}" if a.asname else "") for a in node.names)
+            new = f"from {package}.{node.module} import {names}"
+        elif isinstance(node, ast.Import) and any(a.name.split(".")[0] in tops for a in node.names):
+            parts = []
+            for a in node.names:
+                top = a.name.split(".")[0]
+                if top not in tops:
+                    parts.append(f"import {a.name}" + (f" as {a.asname}" if a.asname else ""))
+                elif a.asname:
+                    parts.append(f"import {package}.{a.name} as {a.asname}")
+                else:  # `import top.sub` binds `top`
+                    if "." in a.name:
+                        parts.append(f"import {package}.{a.name}")
+                    parts.append(f"from {package} import {top}")
+            new = "; ".join(parts)
+        else:
+            continue
+        a = starts[node.lineno - 1] + node.col_offset
+        b = starts[node.end_lineno - 1] + node.end_col_offset
+        edits.append((a, b, new.encode("utf-8")))
+    for a, b, new in sorted(edits, reverse=True):
+        data = data[:a] + new + data[b:]
+    out = data.decode("utf-8")
+    for node in ast.walk(ast.parse(out)):  # nothing left that would import another FMU's copy
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            assert node.module.split(".")[0] not in tops, node.module
+        elif isinstance(node, ast.Import):
+            assert all(a.name.split(".")[0] not in tops for a in node.names)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+ENTRY_TEMPLATE = '''"""pythonfmu entry module of the {model} FMU, generated by `pipe-cosim build` (build {tag}).
+
+pythonfmu imports this module by the name in slavemodule.txt and instantiates the class below; the code
+lives in the bundled package {package}, whose unique name keeps it apart from any other FMU's code.
+"""
+from {package}.fmu_common.slave import keep_namespace
+from {package}.{module} import {cls} as Fmi2Slave  # pythonfmu's loader looks for a class derived from Fmi2Slave
+
+keep_namespace(globals())  # pythonfmu 0.7.0 drops a reference to this namespace per instantiation
+
+
+class {model}(Fmi2Slave):
+    n_modes = {n_modes}
+    fmu_guid = "{guid}"
+'''
+
+
+def _describe(resources: Path, entry: str, model: str, package: str):
+    """Instantiate the staged slave in this process: model description and port list (then forget the modules)."""
+    sys.path.insert(0, str(resources))
+    try:
+        module = importlib.import_module(entry)
+        instance = getattr(module, model)(instance_name="pipe-cosim-build", resources=str(resources))
+        return instance, instance.to_xml(MODEL_OPTIONS)
+    finally:
+        sys.path.remove(str(resources))
+        for name in [m for m in sys.modules if m == entry or m == package or m.startswith(package + ".")]:
+            del sys.modules[name]
+        importlib.invalidate_caches()
+
+
+def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
+              shim: Path | None = None) -> Path:
+    """Build one FMU into out_dir/<model>.fmu and return its path."""
+    spec = MODELS[model]
+    source_root = Path(source_root or default_source_root())
+    files = _collect(source_root, spec.packages)
+    digest = hashlib.sha256(f"{model}|n={n_modes}|shim={shim is not None}|v1".encode())
+    for rel, content in sorted(files.items()):
+        digest.update(rel.encode() + b"\0" + hashlib.sha256(content).digest())
+    tag = digest.hexdigest()[:12]
+    package = f"pipecosim_{tag}"
+    entry = f"{model}_{tag}"
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"https://pipe-cosim/fmu/{model}/{tag}"))
+
+    with tempfile.TemporaryDirectory(prefix="pipe-cosim-build-") as tmp:
+        stage = Path(tmp)
+        resources = stage / "resources"
+        pkg_dir = resources / package
+        for rel, content in files.items():
+            dest = pkg_dir / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            if rel.endswith(".py"):
+                content = rewrite_imports(content.decode("utf-8"), package).encode("utf-8")
+            dest.write_bytes(content)
+        (pkg_dir / "__init__.py").write_text(
+            f'"""Code bundled in the {model} FMU (pipe-cosim build {tag}): {", ".join(spec.packages)} and '
+            f'PythonFMU\'s Python package, imported under this unique name."""\n')
+        (resources / f"{entry}.py").write_text(ENTRY_TEMPLATE.format(
+            model=model, tag=tag, package=package, module=spec.module, cls=spec.cls, n_modes=int(n_modes), guid=guid))
+        (resources / "slavemodule.txt").write_text(entry)
+        (resources / "requirements.txt").write_text(
+            f"# Python {PYTHON_REQUIREMENT} with:\n" + "\n".join(REQUIREMENTS) + "\n")
+
+        instance, xml = _describe(resources, entry, model, package)
+        if str(instance.guid) != guid:
+            raise BuildError("the slave did not take the build's GUID")
+        extend_model_description(xml, instance.ports, type(instance).description)
+        ET.indent(xml)
+        md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
+        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid, shim is not None)
+
+        binaries = _pythonfmu_dir() / "resources" / "binaries"
+        out_dir.mkdir(parents=True, exist_ok=True)
+        target = out_dir / f"{model}.fmu"
+        tmp_target = out_dir / f".{model}.fmu.part"
+        with zipfile.ZipFile(tmp_target, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", md)
+            z.writestr("documentation/index.html", doc)
+            for f in sorted(resources.rglob("*")):
+                if f.is_file():
+                    z.write(f, "resources/" + f.relative_to(resources).as_posix())
+            linux = binaries / "linux64" / INNER_LIBRARY
+            if shim is not None:
+                z.write(shim, f"binaries/linux64/{model}.so")
+                z.write(linux, f"binaries/linux64/{INNER_LIBRARY}")
+            elif linux.is_file():
+                z.write(linux, f"binaries/linux64/{model}.so")
+            win = binaries / "win64" / "pythonfmu-export.dll"
+            if win.is_file():
+                z.write(win, f"binaries/win64/{model}.dll")
+        os.replace(tmp_target, target)
+    return target
+
+
+def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, compiler: str | None = None):
+    """Build the FMUs (default: all four) into out_dir; return their paths."""
+    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or not 1 <= n_modes <= 20:
+        raise BuildError(f"n_modes = {n_modes!r} is not accepted; accepted: an integer in [1, 20]")
+    names = list(models or MODELS)
+    unknown = [m for m in names if m not in MODELS]
+    if unknown:
+        raise BuildError(f"model {unknown[0]!r} is not accepted; accepted: {', '.join(MODELS)}")
+    out_dir = Path(out_dir)
+    with tempfile.TemporaryDirectory(prefix="pipe-cosim-shim-") as tmp:
+        shim = compile_status_shim(Path(tmp), compiler)
+        return [build_fmu(m, out_dir, n_modes, source_root, shim) for m in names]
+
+
+def _validate(path: Path) -> list[str]:
+    from fmpy.validation import validate_fmu
+
+    return validate_fmu(str(path))
+
+
+def run_build(args) -> int:
+    """The ``build`` sub-command."""
+    from fmu_controller.laws import ControlLawError, default_gains
+
+    wanted = args.model or list(MODELS)
+    if {"AdaptiveRobustController", "PDController"} & set(wanted):
+        try:  # checked before anything is built: the gains are tuned per mode count
+            default_gains(args.modes)
+        except ControlLawError as exc:
+            print(f"pipe-cosim build: error: {exc}; the plant and PassiveController build for any n "
+                  f"(--model RotatingPipe --model PassiveController)", file=sys.stderr)
+            return 2
+    try:
+        paths = build_fmus(args.out, args.modes, args.model or None, compiler=args.cc)
+    except BuildError as exc:
+        print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
+        return 2
+    status = 0
+    for path in paths:
+        problems = _validate(path)
+        print(f"{path}  ({path.stat().st_size // 1024} KiB, n = {args.modes}): "
+              + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
+        for p in problems:
+            print(f"    {p}")
+            status = 1
+    try:
+        ssp = build_system_description(args.out, paths)
+    except BuildError as exc:
+        print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
+        return 2
+    if ssp is not None:
+        from harness.cosim.ssp import DEFAULT_SCENARIO
+
+        print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0, closed loop of the seed case "
+              f"{DEFAULT_SCENARIO} (pipe-cosim run --system {ssp})")
+    return status
+
+
+def build_system_description(out_dir, built) -> Path | None:
+    """``out_dir/PipeControlSystem.ssp`` (harness/packaging/ssp.py) from the RotatingPipe and AdaptiveRobustController
+    FMUs just built (``built``: their paths), for the first seed case; None when this build did not make both."""
+    names = {Path(p).stem for p in built}
+    if not {"RotatingPipe", "AdaptiveRobustController"} <= names:
+        return None
+    from harness.errors import HarnessError
+    from harness.packaging.ssp import write_ssp
+
+    try:
+        return write_ssp(out_dir)
+    except HarnessError as exc:
+        raise BuildError(f"writing the SSP failed: {exc}") from None
+
+
+def add_build_arguments(parser) -> None:
+    parser.add_argument("--modes", type=int, default=3, metavar="N",
+                        help="number of trial functions n for each of s and w2, fixed per build (1..20, default 3)")
+    parser.add_argument("--out", default="dist", metavar="DIR", help="output directory (default dist/)")
+    parser.add_argument("--model", action="append", choices=list(MODELS), metavar="NAME",
+                        help="build only this FMU (repeatable): " + ", ".join(MODELS))
+    parser.add_argument("--cc", default=None, metavar="CC", help="C compiler for the FMI status shim (default: cc)")
