@@ -320,7 +320,7 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
         self._km = km = _kb.kernel_model(model)
         self._lib = km.lib
         self._c_step = km.lib.pk_newmark_step
-        self._flow.U = model.params.U
+        self._c_substep = km.lib.pk_newmark_substep
         n = model.ndof
         self._views = {k: np.ctypeslib.as_array(getattr(self._s, k))[:n] for k in ("q", "qd", "qdd")}
         self._views["v_a"] = np.ctypeslib.as_array(self._s.v_a)
@@ -329,9 +329,12 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
     def _restart(self) -> None:
         """qdd consistent with the model at t (hub right limit) and the held voltages; tangent dropped."""
         km, s = self._km, self._s
-        _, Om, Omd = km.hub_motion(s.t)
-        inp = km.inputs(Om, Omd, list(s.v_a), self.model.params.U)
+        inp = self._inputs(self.model.hub(s.t), s.v_a)
         self._check(self._lib.pk_newmark_restart(km.ref, self._sref, ctypes.byref(inp), self._msg, _kb.MSG_LEN))
+
+    @staticmethod
+    def _inputs(hub, v_a) -> "_kb.PkInputs":
+        return _kb.PkInputs(hub.Omega, hub.Omega_dot, hub.U, hub.U_dot, hub.F_tip, (ctypes.c_double * 2)(*v_a))
 
     def _check(self, rc: int, v=None) -> None:
         if rc == _kb.PK_OK:
@@ -387,6 +390,7 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
                 setattr(self, k, v)
 
     def continue_on(self, model: PipeModel) -> None:
+        model.inputs = self.model.inputs  # keep the driven inputs, as Integrator.continue_on
         self._attach(model)
         self._restart()
 
@@ -402,9 +406,39 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
             if v.shape != (2,):
                 self.model.check_voltages(v)  # raises with the entry count
             flow.v_a[0], flow.v_a[1] = v[0], v[1]
+        model = self.model
+        seg = model.inputs
+        if model._hub_input or model._flow_input or seg.jumped:
+            self._driven_step(h, model.check_voltages(flow.v_a))
+            return
+        # prescribed hub and flow: the whole Integrator.step (breakpoints included) in C
+        flow.U, flow.U_dot, flow.F_tip = model._U, 0.0, seg.F_tip  # what PipeModel.hub returns then
         rc = self._c_step(self._km.ref, self._km.hub_ref, self._sref, h, self._flow_ref, self._msg, _kb.MSG_LEN)
         if rc:
             self._check(rc, None if v_a is None else v)
+
+    def _driven_step(self, h: float, v) -> None:
+        """Integrator.step with the hub and flow from ``PipeModel.hub`` (driven inputs, their breakpoints)."""
+        model = self.model
+        t_end = self.t + h
+        snap = 1e-9 * h
+        for tb in model.hub_breakpoints:
+            if abs(self.t - tb) <= snap:
+                self.t = tb
+            elif abs(t_end - tb) <= snap:
+                t_end = tb
+            elif self.t < tb < t_end:
+                self._substep(tb - self.t, v)
+                self.t = tb
+        self._substep(t_end - self.t, v)
+        self.t = t_end
+
+    def _substep(self, h: float, v) -> None:
+        model, t = self.model, self.t
+        start = ctypes.byref(self._inputs(model.hub(t), v)) if t in model.hub_breakpoints else None
+        end = self._inputs(model.hub(t + h, left=True), v)
+        rc = self._c_substep(self._km.ref, self._sref, h, start, ctypes.byref(end), self._msg, _kb.MSG_LEN)
+        self._check(rc)
 
     def advance(self, t_end: float, h_max: float, v_a=None) -> None:
         span = t_end - self.t

@@ -9,7 +9,6 @@ pay for them.
 """
 from __future__ import annotations
 
-import copy
 import math
 from typing import ClassVar
 
@@ -260,8 +259,9 @@ class RotatingPipeSlave(GuardedSlave):
 
     # -- state ----------------------------------------------------------------------------------------
     def capture(self):
-        # the whole integrator, Newton tangent cache included: a restored run continues bit-identically
-        return {"integrator": {k: copy.deepcopy(v) for k, v in vars(self._integ).items() if k != "model"}}
+        # the whole integrator state, Newton tangent cache included: a restored run continues bit-identically
+        # (get_state: the same dict for the numpy and the compiled backend)
+        return {"integrator": self._integ.get_state()}
 
     def restore(self, core):
         if core is None:
@@ -272,6 +272,6 @@ class RotatingPipeSlave(GuardedSlave):
         if self._model is None or params != self._params:
             self._model, self._params = PipeModel(params, self.n_modes), params
         integ = NewmarkIntegrator(self._model)
-        vars(integ).update(copy.deepcopy(core["integrator"]))
+        integ.set_state(core["integrator"])
         self._integ = integ
         self._update_outputs(self._time)

@@ -2,10 +2,10 @@
 
 ``compile_library(out_dir)`` runs the system C compiler (``$CC``, default ``cc``) as
 ``cc -std=c99 -O2 -fPIC -shared pipe_kernel.c -lm``. ``library()`` returns the loaded kernel: from
-``$PIPE_COSIM_KERNEL_LIBRARY`` if set (a prebuilt library, e.g. one bundled in an FMU), else from a
-per-user cache directory keyed by a hash of the sources and the compiler command (built on first use).
-Without a compiler it returns None and ``unavailable_reason()`` says why; callers then use the numpy
-model, which stays the reference.
+``$PIPE_COSIM_KERNEL_LIBRARY`` if set, else a prebuilt library next to this module (what ``pipe-cosim
+build`` bundles into the plant FMU), else from a per-user cache directory keyed by a hash of the sources
+and the compiler command (built on first use). Without a compiler it returns None and
+``unavailable_reason()`` says why; callers then use the numpy model, which stays the reference.
 
 ``KernelModel`` packs a ``PipeModel`` into ``pk_model`` once and offers the residual, its Jacobians,
 the mass matrix and the outputs with ``PipeModel``'s signatures (used by the tests and the integrator).
@@ -106,7 +106,7 @@ def compiler_command() -> list[str]:
     return shlex.split(os.environ.get("CC", "") or "cc")
 
 
-def _library_name() -> str:
+def library_name() -> str:
     if sys.platform == "win32":
         return "pipe_kernel.dll"
     return "libpipe_kernel.dylib" if sys.platform == "darwin" else "libpipe_kernel.so"
@@ -115,7 +115,7 @@ def _library_name() -> str:
 def source_hash(cc: list[str] | None = None) -> str:
     """Hash of the kernel sources, the compiler command and the platform (the cache key)."""
     h = hashlib.sha256()
-    for path in SOURCES:
+    for path in SOURCES:  # (missing sources: compile_library reports them)
         h.update(path.read_bytes())
     h.update(repr((cc or compiler_command(), sys.platform, sys.maxsize)).encode())
     return h.hexdigest()[:16]
@@ -139,12 +139,12 @@ def compile_library(out_dir: str | os.PathLike | None = None, cc: list[str] | No
     cc = list(cc) if cc else compiler_command()
     if out_dir is None:
         target_dir = cache_dir() / f"kernel-{source_hash(cc)}"
-        target = target_dir / _library_name()
+        target = target_dir / library_name()
         if target.is_file():
             return target
     else:
         target_dir = Path(out_dir)
-        target = target_dir / _library_name()
+        target = target_dir / library_name()
     exe = shutil.which(cc[0])
     if exe is None:
         raise KernelUnavailable(f"no C compiler: {cc[0]!r} not found (set CC to a C compiler to build the kernel)")
@@ -190,11 +190,24 @@ def library() -> ctypes.CDLL | None:
         return _state["lib"]
     with _lock:
         if not _state["tried"]:
-            try:
-                path = os.environ.get(LIBRARY_ENV) or compile_library()
-                _state["lib"] = load_library(path)
-            except KernelUnavailable as exc:
-                _state["error"] = str(exc)
+            errors = []
+            explicit = os.environ.get(LIBRARY_ENV)
+            bundled = HERE / library_name()
+            candidates = [explicit] if explicit else ([bundled] if bundled.is_file() else [])
+            for path in candidates:
+                try:
+                    _state["lib"] = load_library(path)
+                    break
+                except KernelUnavailable as exc:
+                    errors.append(str(exc))
+            if _state["lib"] is None and not explicit:
+                try:
+                    if not SOURCES[0].is_file():
+                        raise KernelUnavailable(f"the kernel sources are not at {SOURCES[0]}")
+                    _state["lib"] = load_library(compile_library())
+                except KernelUnavailable as exc:
+                    errors.append(str(exc))
+            _state["error"] = "; ".join(errors) if _state["lib"] is None else None
             _state["tried"] = True
     return _state["lib"]
 
@@ -235,7 +248,8 @@ class KernelModel:
             raise KernelUnavailable(msg.value.decode())
         self.ndof = 2 * d.n
         p = model.params
-        self.hub = PkHub(PROFILES[p.spinup_profile], p.omega, p.t_spinup)
+        # a driven hub ("input") is stepped with pk_newmark_substep; the profile is then unused
+        self.hub = PkHub(PROFILES.get(p.spinup_profile, PROFILES["constant"]), p.omega, p.t_spinup)
         self.hub_ref = ctypes.byref(self.hub)
 
     def inputs(self, Omega, Omega_dot, v_a=None, U=None, U_dot=0.0, F_tip=0.0) -> PkInputs:
@@ -263,10 +277,10 @@ class KernelModel:
                               ctypes.byref(inp), *[_ptr(j, c_double) for j in J])
         return tuple(J)
 
-    def newmark_tangent(self, q, qd, qdd, Omega, Omega_dot, v_a, beta_h2, gamma_h, U=None):
+    def newmark_tangent(self, q, qd, qdd, Omega, Omega_dot, v_a, beta_h2, gamma_h, U=None, U_dot=0.0, F_tip=0.0):
         q, qd, qdd = self._vec(q), self._vec(qd), self._vec(qdd)
         T = np.empty((self.ndof, self.ndof))
-        inp = self.inputs(Omega, Omega_dot, v_a, U)
+        inp = self.inputs(Omega, Omega_dot, v_a, U, U_dot, F_tip)
         self.lib.pk_tangent(self.ref, _ptr(q, c_double), _ptr(qd, c_double), _ptr(qdd, c_double),
                             ctypes.byref(inp), beta_h2, gamma_h, 1.0, _ptr(T, c_double))
         return T
@@ -277,9 +291,9 @@ class KernelModel:
         self.lib.pk_mass_matrix(self.ref, _ptr(q, c_double), _ptr(M, c_double))
         return M
 
-    def hub_torque(self, q, qd, qdd, Omega, Omega_dot, U=None, U_dot=0.0) -> float:
+    def hub_torque(self, q, qd, qdd, Omega, Omega_dot, U=None, U_dot=0.0, F_tip=0.0) -> float:
         q, qd, qdd = self._vec(q), self._vec(qd), self._vec(qdd)
-        inp = self.inputs(Omega, Omega_dot, None, U, U_dot)
+        inp = self.inputs(Omega, Omega_dot, None, U, U_dot, F_tip)
         return self.lib.pk_hub_torque(self.ref, _ptr(q, c_double), _ptr(qd, c_double), _ptr(qdd, c_double),
                                       ctypes.byref(inp))
 

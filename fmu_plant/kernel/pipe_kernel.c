@@ -62,12 +62,12 @@ int pk_check_model(const pk_model *m, char *msg, size_t msg_len)
     for (k = 0; k < m->n_terms; ++k) {
         const int *t = m->terms + (size_t)k * PK_TERM_INTS;
         int r = t[PK_T_ORDER], dim = t[PK_T_OUT] == PK_OUT_TORQUE ? 1 : m->n;
-        int bad = t[PK_T_OUT] < 0 || t[PK_T_OUT] > 2 || r < 0 || r > 3 || t[PK_T_MONO] < 0 ||
+        int bad = t[PK_T_OUT] < 0 || t[PK_T_OUT] > 2 || r < 0 || r > (t[PK_T_OUT] == PK_OUT_TORQUE ? 4 : 3) || t[PK_T_MONO] < 0 ||
                   t[PK_T_MONO] >= m->n_mono || t[PK_T_OFFSET] < 0 ||
                   t[PK_T_OFFSET] + dim * ipow(m->n, r) > m->n_coef;
         for (i = 0; i < r && !bad; ++i) {
             bad = t[PK_T_ARG + i] < 0 || t[PK_T_ARG + i] > PK_Q2DD || (i > 0 && t[PK_T_ARG + i] < t[PK_T_ARG + i - 1]) ||
-                  t[PK_T_MULT + i] < 0 || t[PK_T_MULT + i] > 3;
+                  t[PK_T_MULT + i] < 0 || t[PK_T_MULT + i] > 4;
         }
         if (bad) {
             set_msg(msg, msg_len, "pipe kernel: term %d is malformed", k);
@@ -102,14 +102,31 @@ static void monomials(const pk_model *m, const pk_inputs *in, double *mv)
     }
 }
 
-/* out[0..dim) += w * T(x, y, z) for a term of order r (arguments x, y, z). */
+/* out[0..dim) += w * T(x0, .., x_(r-1)) for a term of order r. */
 static void contract(int n, int dim, int r, const double *T, const double *const *x, double w, double *out)
 {
     int i, a, b, c;
     const int n2 = n * n, n3 = n2 * n;
     for (i = 0; i < dim; ++i) {
         double acc = 0.0;
-        if (r == 0) {
+        if (r == 4) { /* the hub torque only */
+            int d;
+            const double *Ti = T + i * n3 * n;
+            for (a = 0; a < n; ++a) {
+                double sa = 0.0;
+                for (b = 0; b < n; ++b) {
+                    double sb = 0.0;
+                    for (c = 0; c < n; ++c) {
+                        double sc = 0.0;
+                        const double *Tabc = Ti + a * n3 + b * n2 + c * n;
+                        for (d = 0; d < n; ++d) sc += Tabc[d] * x[3][d];
+                        sb += sc * x[2][c];
+                    }
+                    sa += sb * x[1][b];
+                }
+                acc += sa * x[0][a];
+            }
+        } else if (r == 0) {
             acc = T[i];
         } else if (r == 1) {
             const double *Ti = T + i * n;
@@ -315,7 +332,7 @@ double pk_hub_torque(const pk_model *m, const double *q, const double *qd, const
     monomials(m, in, mv);
     for (k = 0; k < m->n_terms; ++k) {
         const int *t = m->terms + (size_t)k * PK_TERM_INTS;
-        const double *x[3];
+        const double *x[4];
         if (t[PK_T_OUT] != PK_OUT_TORQUE || mv[t[PK_T_MONO]] == 0.0) continue;
         for (i = 0; i < t[PK_T_ORDER]; ++i) x[i] = blk[t[PK_T_ARG + i]];
         contract(m->n, 1, t[PK_T_ORDER], m->coef + t[PK_T_OFFSET], x, mv[t[PK_T_MONO]], &out);

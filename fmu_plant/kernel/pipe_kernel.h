@@ -12,6 +12,7 @@
  *
  *     R[out block] += mono(scalars) * sum T[o, a, b, c] x_a y_b z_c      (order 0..3 arguments)
  *
+ * (the hub torque output, a polynomial of degree 4, has terms of up to four arguments)
  * where x, y, z are blocks of the state (q1, q2, q1d, q2d, q1dd, q2dd, n entries each) and mono is a
  * product of powers of the runtime scalars (Omega, Omega_dot, U, U_dot, F_tip, damping_beta). No
  * spatial quadrature runs inside a step. Exact Jacobians follow from the same tensors.
@@ -28,7 +29,7 @@
 #define PK_MAX_DOF (2 * PK_MAX_MODES)
 #define PK_NCH 2          /* voltage channels: layer on the +j side, layer on the -j side */
 #define PK_NSCALARS 6     /* runtime scalars a term's monomial is made of (PK_S_*) */
-#define PK_TERM_INTS 10   /* ints per term record (PK_T_*) */
+#define PK_TERM_INTS 12   /* ints per term record (PK_T_*) */
 #define PK_MAX_MONO 64    /* monomials per model */
 #define PK_MSG_LEN 256    /* a message buffer of this size always suffices */
 
@@ -47,11 +48,11 @@ enum { PK_OUT_Q1 = 0, PK_OUT_Q2 = 1, PK_OUT_TORQUE = 2 };
 /* fields of a term record: terms[k * PK_TERM_INTS + PK_T_*] */
 enum {
     PK_T_OUT = 0,    /* output block (PK_OUT_*) */
-    PK_T_ORDER = 1,  /* number r of arguments, 0..3 */
-    PK_T_ARG = 2,    /* 3 entries: argument blocks (PK_Q1 ...), sorted ascending, unused = -1 */
-    PK_T_MULT = 5,   /* 3 entries: m at the first of m equal arguments (tensor symmetrised over them), else 0 */
-    PK_T_MONO = 8,   /* index of the scalar monomial */
-    PK_T_OFFSET = 9  /* offset of the tensor in coef: dim(out) x n^r doubles, row-major, output index first */
+    PK_T_ORDER = 1,  /* number r of arguments: 0..3 (0..4 for the hub torque) */
+    PK_T_ARG = 2,    /* 4 entries: argument blocks (PK_Q1 ...), sorted ascending, unused = -1 */
+    PK_T_MULT = 6,   /* 4 entries: m at the first of m equal arguments (tensor symmetrised over them), else 0 */
+    PK_T_MONO = 10,  /* index of the scalar monomial */
+    PK_T_OFFSET = 11 /* offset of the tensor in coef: dim(out) x n^r doubles, row-major, output index first */
 };
 
 /* hub spin-up profiles (fmu_plant/hub.py) */

@@ -28,7 +28,8 @@ SCALARS = ("Omega", "Omega_dot", "U", "U_dot", "F_tip", "damping_beta")
 #: argument blocks, in the order of PK_Q1 ... PK_Q2DD
 BLOCKS = ("q1", "q2", "q1d", "q2d", "q1dd", "q2dd")
 OUT_Q1, OUT_Q2, OUT_TORQUE = 0, 1, 2
-TERM_INTS = 10
+TERM_INTS = 12
+MAX_ARGS = 4
 Q1, Q2, Q1D, Q2D, Q1DD, Q2DD = range(6)
 
 
@@ -201,12 +202,102 @@ def residual_terms(model) -> list[Term]:
             c.add(OUT_Q2, U_, (Q2D,), PP, Mf)
             c.add(OUT_Q2, U2, (Q2,), np.outer(PL, DL), Mf)
 
+    # -- unsteady flow: U_dot sum M_f J^T tau, tau = (1 - w2'^2/2, w2'); a tip force F_tip along +j
+    if Mf != 0.0:
+        Ud = _mono(U_dot=1)
+        c.add(OUT_Q1, Ud, (), pM)
+        c.add(OUT_Q1, Ud, (Q2, Q2), E2, -0.5)
+        c.add(OUT_Q2, Ud, (Q2,), H1)
+        c.add(OUT_Q2, Ud, (Q2,), E("k,kcd->cd", Mw, G), -1.0)
+        c.add(OUT_Q2, Ud, (Q2, Q2, Q2), E("abcd->cabd", Q4), 0.5)
+    c.add(OUT_Q2, _mono(F_tip=1), (), model.P_tip, -1.0)
+
     # -- elastic (seed Eqs. 8, 10) and stiffness-proportional damping
     K = model.K_elastic
     c.add(OUT_Q1, one, (Q1,), K[:n, :n])
     c.add(OUT_Q2, one, (Q2,), K[n:, n:])
     c.add(OUT_Q1, _mono(damping_beta=1), (Q1D,), K[:n, :n])
     c.add(OUT_Q2, _mono(damping_beta=1), (Q2D,), K[n:, n:])
+    return c.terms()
+
+
+_RATE = {Q1: Q1D, Q2: Q2D, Q1D: Q1DD, Q2D: Q2DD}
+
+
+def _solid_momentum(c: TermCollector, w, P, G, X, shift, scale=1.0):
+    """H += sum w (px vy - py vx): the angular momentum of points moving with the pipe (PipeModel.angular_momentum)
+    with px = X + P.q1 - q2^T G q2 / 2, py = P.q2, vx = P.q1d - q2^T G q2d - Om py, vy = P.q2d + Om px."""
+    E = np.einsum
+    M0 = E("k,ka,kb->ab", w, P, P)
+    bX = E("k,k,ka->a", w, X, P)
+    T3 = E("k,ka,kbc->abc", w, P, G)
+    one, Om = shift, tuple(a + b for a, b in zip(shift, _mono(Omega=1)))
+    out = OUT_TORQUE
+    # px P.q2d - py P.q1d + py q2^T G q2d
+    c.add(out, one, (Q2D,), bX, scale)
+    c.add(out, one, (Q1, Q2D), M0, scale)
+    c.add(out, one, (Q2, Q2, Q2D), T3.transpose(1, 2, 0), -0.5 * scale)
+    c.add(out, one, (Q2, Q1D), M0, -scale)
+    c.add(out, one, (Q2, Q2, Q2D), T3, scale)
+    # Om (px^2 + py^2)
+    c.add(out, Om, (), np.array(w @ (X * X)), scale)
+    c.add(out, Om, (Q1,), bX, 2.0 * scale)
+    c.add(out, Om, (Q2, Q2), E("k,k,kab->ab", w, X, G), -scale)
+    c.add(out, Om, (Q1, Q1), M0, scale)
+    c.add(out, Om, (Q1, Q2, Q2), T3, -scale)
+    c.add(out, Om, (Q2, Q2, Q2, Q2), E("k,kab,kcd->abcd", w, G, G), 0.25 * scale)
+    c.add(out, Om, (Q2, Q2), M0, scale)
+
+
+def _fluid_momentum(c: TermCollector, w, P, D, G, X, shift, scale=1.0):
+    """H += U sum w (px d - py (1 - d^2 / 2)), d = D.q2: the flow's share along tau (PipeModel.angular_momentum)."""
+    E = np.einsum
+    U = tuple(a + b for a, b in zip(shift, _mono(U=1)))
+    out = OUT_TORQUE
+    c.add(out, U, (Q2,), E("k,k,ka->a", w, X, D), scale)
+    c.add(out, U, (Q1, Q2), E("k,ka,kb->ab", w, P, D), scale)
+    c.add(out, U, (Q2, Q2, Q2), E("k,kab,kc->abc", w, G, D), -0.5 * scale)
+    c.add(out, U, (Q2,), P.T @ w, -scale)
+    c.add(out, U, (Q2, Q2, Q2), E("k,ka,kb,kc->abc", w, P, D, D), 0.5 * scale)
+
+
+def torque_terms(model) -> list[Term]:
+    """The hub torque of ``PipeModel.hub_torque`` as terms: dH/dt of the angular momentum H (differentiated
+    term by term: monomials by the chain rule, Omega -> Omega_dot and U -> U_dot, arguments q -> qd -> qdd),
+    minus the tip force's moment, plus the discharge over both ends (absolute end velocity)."""
+    p = model.params
+    Mf = p.fluid_mass_per_length
+    h = TermCollector(model.n)
+    _solid_momentum(h, model._mu_in, model._Pin, model._Gin, model._Xin, _mono())
+    if Mf != 0.0:
+        _fluid_momentum(h, model._Mw, model.P, model.D, model.G, model._Xin[:model.K], _mono())
+    c = TermCollector(model.n)
+    for t in h.terms():
+        T = t.tensor[0]
+        for i, (s_from, s_to) in enumerate(((0, 1), (2, 3))):  # Omega -> Omega_dot, U -> U_dot
+            e = t.mono[s_from]
+            if e:
+                mono = list(t.mono)
+                mono[s_from] -= 1
+                mono[s_to] += 1
+                c.add(OUT_TORQUE, tuple(mono), t.args, T, float(e))
+        for i, a in enumerate(t.args):
+            args = list(t.args)
+            args[i] = _RATE[a]
+            c.add(OUT_TORQUE, t.mono, tuple(args), T)
+    # - F_tip p_x(L)
+    PL, GL, DL = model.P_tip, model.G_tip, model.D_tip
+    F = _mono(F_tip=1)
+    c.add(OUT_TORQUE, F, (), np.array(-(p.r_hub + p.L)))
+    c.add(OUT_TORQUE, F, (Q1,), PL, -1.0)
+    c.add(OUT_TORQUE, F, (Q2, Q2), GL, 0.5)
+    if Mf != 0.0:
+        # discharge: Mf U [(vyL + U dL) pxL - (vxL + U (1 - dL^2 / 2)) pyL - Om r^2]
+        one = np.ones(1)
+        XL = np.array([p.r_hub + p.L])
+        _solid_momentum(c, one, PL[None], GL[None], XL, _mono(U=1), Mf)
+        _fluid_momentum(c, one, PL[None], DL[None], GL[None], XL, _mono(U=1), Mf)
+        c.add(OUT_TORQUE, _mono(U=1, Omega=1), (), np.array(-Mf * p.r_hub ** 2))
     return c.terms()
 
 
@@ -232,12 +323,12 @@ class KernelData:
 def kernel_data(model) -> KernelData:
     """Pack the merged terms of ``model`` into the arrays of ``pk_model``."""
     n = model.n
-    terms = residual_terms(model)
+    terms = residual_terms(model) + torque_terms(model)
     monos = sorted({t.mono for t in terms})
     rows, chunks, offset = [], [], 0
     for t in terms:
-        args = list(t.args) + [-1] * (3 - len(t.args))
-        mult = list(t.mult) + [0] * (3 - len(t.args))
+        args = list(t.args) + [-1] * (MAX_ARGS - len(t.args))
+        mult = list(t.mult) + [0] * (MAX_ARGS - len(t.args))
         rows.append([t.out, len(t.args), *args, *mult, monos.index(t.mono), offset])
         flat = np.ascontiguousarray(t.tensor, float).ravel()
         chunks.append(flat)

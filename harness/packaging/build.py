@@ -21,7 +21,9 @@ must differ from what pythonfmu writes:
    same ``Port`` list the slave uses at run time.
 
 The FMU also carries ``resources/requirements.txt`` and ``documentation/index.html`` (ports, parameters,
-units, defaults, sources).
+units, defaults, sources). The plant FMU carries the compiled plant kernel (fmu_plant/kernel, built with
+the same C compiler) next to its binding, and the kernel's C sources; it loads the library through ctypes
+and falls back to compiling the sources, then to the numpy model, where the library cannot be loaded.
 
 The model description and documentation page are in ``description``, the status shim in ``shim``, the
 project metadata in ``metadata``.
@@ -88,7 +90,8 @@ def _collect(source_root: Path, packages) -> dict[str, bytes]:
             rel = f.relative_to(source_root)
             if "__pycache__" in rel.parts or not f.is_file():
                 continue
-            if f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data"):
+            if (f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data")
+                    or (f.suffix in (".c", ".h") and f.parent.name == "kernel")):
                 files[rel.as_posix()] = f.read_bytes()
     pfmu = _pythonfmu_dir()
     for f in sorted(pfmu.glob("*.py")):  # pythonfmu's Python package, as pythonfmu's builder bundles it
@@ -171,11 +174,14 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: Path | None = None) -> Path:
-    """Build one FMU into out_dir/<model>.fmu and return its path."""
+              shim: Path | None = None, kernel: Path | None = None) -> Path:
+    """Build one FMU into out_dir/<model>.fmu and return its path (``kernel``: the compiled plant kernel,
+    bundled into the plant FMU)."""
     spec = MODELS[model]
     source_root = Path(source_root or default_source_root())
     files = _collect(source_root, spec.packages)
+    if kernel is not None and model == "RotatingPipe":
+        files[f"fmu_plant/kernel/{kernel.name}"] = kernel.read_bytes()
     digest = hashlib.sha256(f"{model}|n={n_modes}|shim={shim is not None}|v1".encode())
     for rel, content in sorted(files.items()):
         digest.update(rel.encode() + b"\0" + hashlib.sha256(content).digest())
@@ -245,7 +251,21 @@ def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, 
     out_dir = Path(out_dir)
     with tempfile.TemporaryDirectory(prefix="pipe-cosim-shim-") as tmp:
         shim = compile_status_shim(Path(tmp), compiler)
-        return [build_fmu(m, out_dir, n_modes, source_root, shim) for m in names]
+        kernel = compile_kernel(Path(tmp), compiler) if "RotatingPipe" in names else None
+        return [build_fmu(m, out_dir, n_modes, source_root, shim, kernel) for m in names]
+
+
+def compile_kernel(out_dir: Path, compiler: str | None = None) -> Path | None:
+    """The plant kernel compiled into out_dir (fmu_plant/kernel), or None with a note if it cannot be built
+    (the plant FMU then runs the numpy model)."""
+    from fmu_plant.kernel import binding
+
+    try:
+        return binding.compile_library(out_dir, cc=[compiler] if compiler else None)
+    except binding.KernelUnavailable as exc:
+        print(f"pipe-cosim build: note: the plant FMU gets no compiled kernel (it will run the numpy model): {exc}",
+              file=sys.stderr)
+        return None
 
 
 def _validate(path: Path) -> list[str]:
