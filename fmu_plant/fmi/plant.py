@@ -2,7 +2,11 @@
 
 A communication step of length h is integrated in ``ceil(h / max_internal_step)`` equal Newmark
 sub-steps with the actuator voltages held (zero-order hold), exactly as the monolithic runner does.
-Outputs are the state at the communication point; none depends directly on an input. q and qd are
+The driven inputs (``Omega_in``, ``Omega_dot_in`` with ``spinup_profile = input``; ``U_in``, ``U_dot_in``
+with ``flow_profile = input``; ``F_tip`` always) are given to ``PipeModel.set_inputs`` at the step start:
+the rates and F_tip are held, the speeds ramp with them over the step (docs/model.md section 11).
+Outputs are the state at the communication point; none depends directly on an input (``hub_torque`` is
+the torque at the end of the step, with the inputs held over it). q and qd are
 taken after every step; the derived outputs (sensor voltages, tip deflections, hub motion) are computed
 from that state when first read, with the same functions, so a master that reads only q and qd does not
 pay for them.
@@ -21,19 +25,39 @@ from fmu_common.slave import MAX_SUBSTEPS, GuardedSlave
 from ..errors import PlantError
 from ..hub import hub_motion
 from ..integrators import NewmarkIntegrator
-from ..model import PipeModel
+from ..model import InputSegment, PipeModel
 from ..parameters import PARAMETER_SPECS, PlantParameters
 
 #: Parameters that may change between communication steps; the model is rebuilt, the state kept.
 TUNABLE = ("U", "v_max", "damping_beta", "max_internal_step")
-_DERIVED = frozenset(("sensors", "tips", "hub"))  # output groups computed when first read
-HUB_PARAMETERS = ("omega", "t_spinup", "spinup_profile")
+_DERIVED = frozenset(("sensors", "tips", "hub", "torque"))  # output groups computed when first read
+HUB_PARAMETERS = ("omega", "t_spinup", "spinup_profile", "Omega_in", "Omega_dot_in")
+#: The driven inputs: (port name, unit, lower bound, description); PipeModel.set_inputs keyword in DRIVEN_KEYS.
+DRIVEN = (
+    ("Omega_in", "rad/s", None, "Hub angular velocity at the step start, used with spinup_profile = input: over the "
+     "step the hub speed ramps with Omega_dot_in, Omega(t) = Omega_in + Omega_dot_in (t - t_n)"),
+    ("Omega_dot_in", "rad/s2", None, "Hub angular acceleration, used with spinup_profile = input; held over the "
+     "communication step"),
+    ("U_in", "m/s", 0.0, "Flow velocity of the fluid relative to the pipe at the step start, used with flow_profile "
+     "= input (the parameter U otherwise): over the step U(t) = U_in + U_dot_in (t - t_n), which must stay >= 0"),
+    ("U_dot_in", "m/s2", None, "Rate of the flow velocity, used with flow_profile = input; held over the "
+     "communication step; it adds the unsteady-flow load M U_dot (L - x) w'' (Paidoussis)"),
+    ("F_tip", "N", None, "Lateral force at the free end along +j (in the plane of rotation, the rotating frame's "
+     "j, not the deflected normal), a disturbance; held over the communication step; default 0"),
+)
+DRIVEN_KEYS = ("Omega", "Omega_dot", "U", "U_dot", "F_tip")
 
 ENUMERATIONS = {
-    "spinup_profile": Enumeration("SpinupProfile", ("smooth", "ramp", "constant"), (
+    "spinup_profile": Enumeration("SpinupProfile", ("smooth", "ramp", "constant", "input"), (
         "Omega = omega (t/T - sin(2 pi t/T) / (2 pi)) for t < T = t_spinup, omega after (default)",
         "constant angular acceleration omega/T for t < T, omega after",
-        "Omega = omega from t = 0")),
+        "Omega = omega from t = 0",
+        "from the inputs Omega_in, Omega_dot_in (a drive FMU): Omega_dot_in held, the speed ramps with it over "
+        "each step; omega and t_spinup are not used")),
+    "flow_profile": Enumeration("FlowProfile", ("constant", "input"), (
+        "U = the parameter U (default)",
+        "from the inputs U_in, U_dot_in (a pump FMU): U_dot_in held, U ramps with it over each step; the "
+        "parameter U is not used")),
     "end_velocity": Enumeration("EndVelocity", ("absolute", "relative"), (
         "discharge work with the free end's absolute velocity (DESIGN.md section 3, default)",
         "discharge work with the relative velocity, the seed's Eq. 13 as printed")),
@@ -76,6 +100,13 @@ def plant_parameters(values: dict, names) -> PlantParameters:
     return PlantParameters().replace(**kwargs)
 
 
+def _torque(model: PipeModel, integ: NewmarkIntegrator, t: float, left: bool = True) -> float:
+    """hub_torque of the integrator's state at t: after a step its acceleration belongs to the left limit of
+    the hub motion at t (the end of the step), at the start to the right limit."""
+    hub = model.hub(t, left=left)
+    return model.hub_torque(integ.q, integ.qd, integ.qdd, hub.Omega, hub.Omega_dot, hub.U, hub.U_dot, hub.F_tip)
+
+
 class RotatingPipeSlave(GuardedSlave):
     """Rotating fluid-conveying pipe with piezo layers (Khajehpour & Azadi 2015), FMI 2.0 co-simulation."""
 
@@ -97,12 +128,15 @@ class RotatingPipeSlave(GuardedSlave):
         self._qd_names = indexed("q1_dot", n) + indexed("q2_dot", n)
         # the outputs at the last communication point, one slot each, in groups computed together
         groups = (("state", self._q_names + self._qd_names), ("sensors", self._vs),
-                  ("tips", ["tip_lateral", "tip_axial"]), ("hub", ["theta", "Omega", "Omega_dot"]))
+                  ("tips", ["tip_lateral", "tip_axial"]), ("hub", ["theta", "Omega", "Omega_dot"]),
+                  ("torque", ["hub_torque"]))
+        self._driven = [name for name, *_ in DRIVEN]
+        self._va_set = frozenset(self._va)
         self._slot = {name: k for k, name in enumerate(name for _, names in groups for name in names)}
         self._group = [g for g, names in groups for _ in names]
         self._first = {g: self._slot[names[0]] for g, names in groups}
         self._out: list[float] = [math.nan] * len(self._slot)  # filled in place, never rebound
-        self._point = None  # (model, q, t) the derived outputs are computed from
+        self._point = None  # (model, integrator, q, t) the derived outputs are computed from
         self._missing = _DERIVED  # derived groups not yet computed for this point
 
     # -- ports ----------------------------------------------------------------------------------------
@@ -125,6 +159,11 @@ class RotatingPipeSlave(GuardedSlave):
             ports.append(Port(name, "Real", "input", "continuous", unit="V", start=0.0, group="Inputs",
                               description=f"Actuator voltage of piezo layer {k + 1} ({side[k]}), held over the "
                                           "communication step; accepted: a finite voltage in [-v_max, v_max]"))
+        for name, unit, low, text in DRIVEN:
+            port = Port(name, "Real", "input", "continuous", unit=unit, start=0.5 if name == "U_in" else 0.0,
+                        low=low, group="Inputs", description=text)
+            port.description = f"{text}; accepted: {port.range_text()}"
+            ports.append(port)
         for k, name in enumerate(self._names("v_s", nc)):
             ports.append(Port(name, "Real", unit="V", group="Outputs", description=(
                 f"Open-circuit sensor voltage of piezo layer {k + 1} ({side[k]}), seed Eq. 15"), **out))
@@ -148,6 +187,12 @@ class RotatingPipeSlave(GuardedSlave):
         ports.append(Port("Omega_dot", "Real", unit="rad/s2", group="Outputs",
                           description="Hub angular acceleration", **hub))
         ports.append(Port("theta", "Real", unit="rad", group="Outputs", description="Hub rotation angle", **hub))
+        ports.append(Port("hub_torque", "Real", unit="N.m", group="Outputs", description=(
+            "Torque about the spin axis that the hub applies to the pipe and everything it carries (pipe, fluid "
+            "inside, layers, tip mass; not the hub's own inertia), positive in the sense of Omega: dH/dt plus the "
+            "angular momentum the fluid carries out minus what it brings in, minus the moment of F_tip "
+            "(docs/model.md section 11); at the end of the step, with its inputs; in every spinup_profile"),
+            **dict(out, initial_dependencies=None)))
         return ports
 
     @staticmethod
@@ -156,7 +201,7 @@ class RotatingPipeSlave(GuardedSlave):
 
     # -- values -----------------------------------------------------------------------------------
     def check_value(self, port, value):
-        if port.causality == "input":  # v_a[k]
+        if port.causality == "input" and port.name in self._va_set:  # v_a[k]
             v = float(value)
             vmax = self._values["v_max"]
             if not (math.isfinite(v) and abs(v) <= vmax * (1 + 1e-12)):
@@ -168,7 +213,18 @@ class RotatingPipeSlave(GuardedSlave):
 
     def accept_inputs(self, names, values):
         bound = self._values["v_max"] * (1 + 1e-12)  # as check_value
-        return math.isfinite(sum(values)) and max(map(abs, values)) <= bound
+        va = self._va_set
+        return math.isfinite(sum(values)) and all(abs(v) <= bound for n, v in zip(names, values) if n in va)
+
+    def _refused(self, t, h):
+        why = super()._refused(t, h)
+        if why is None and self._params is not None and self._params.flow_profile == "input":
+            v = self._values
+            if v["U_in"] + v["U_dot_in"] * h < 0:
+                return (f"input 'U_dot_in' = {v['U_dot_in']!r} m/s2 is not accepted with U_in = {v['U_in']!r} m/s "
+                        f"over the step h = {h!r} s: the flow would reverse; accepted: U_dot_in >= -U_in / h = "
+                        f"{-v['U_in'] / h:g} m/s2")
+        return why
 
     def value_changed(self, port, old):
         if port.causality != "parameter" or self._mode != "stepping" or port.name == "max_internal_step":
@@ -184,7 +240,7 @@ class RotatingPipeSlave(GuardedSlave):
 
     def output_value(self, port):
         if self._mode in ("instantiated", "initialization"):
-            return self._rest_outputs()[port.name]
+            return self._rest_torque() if port.name == "hub_torque" else self._rest_outputs()[port.name]
         k = self._slot[port.name]
         if self._group[k] in self._missing:
             self._fill(self._group[k])
@@ -207,33 +263,50 @@ class RotatingPipeSlave(GuardedSlave):
     def _hub(self, t):
         v = self._values
         profile = ENUMERATIONS["spinup_profile"].items[int(v["spinup_profile"]) - 1]
+        if profile == "input":
+            return 0.0, v["Omega_in"], v["Omega_dot_in"]
         return hub_motion(t, v["omega"], v["t_spinup"], profile)
+
+    def _driven_values(self) -> dict:
+        v = self._values
+        return dict(zip(DRIVEN_KEYS, (v[name] for name in self._driven)))
 
     def _rest_outputs(self) -> dict:
         """Outputs before the first step: the pipe at rest (q = qd = 0), the hub at the start time."""
         out = dict.fromkeys(self._q_names + self._qd_names + self._vs + ["tip_lateral", "tip_axial"], 0.0)
         out["theta"], out["Omega"], out["Omega_dot"] = self._hub(self._start_time)
+        out["hub_torque"] = math.nan
         return out
 
-    def _update_outputs(self, t: float) -> None:
-        """The outputs at the communication point t: q and qd now, the derived ones when first read."""
+    def _rest_torque(self) -> float:
+        """hub_torque before the first step: the pipe at rest with the consistent acceleration."""
+        params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
+        model = PipeModel(params, self.n_modes)
+        model.set_inputs(self._start_time, **self._driven_values())
+        return _torque(model, NewmarkIntegrator(model, self._start_time), self._start_time, left=False)
+
+    def _update_outputs(self, t: float, left: bool = False) -> None:
+        """The outputs at the communication point t: q and qd now, the derived ones when first read.
+        ``left``: the integrator's acceleration belongs to the left limit of the hub motion at t (after a step)."""
         integ = self._integ
         q = integ.q
         self._out[:len(q) + len(integ.qd)] = q.tolist() + integ.qd.tolist()
-        self._point = (self._model, q.copy(), t)
+        self._point = (self._model, integ, q.copy(), t, left)
         self._missing = _DERIVED
 
     def _fill(self, group: str) -> None:
-        m, q, t = self._point
+        m, integ, q, t, left = self._point
         out, k = self._out, self._first[group]
         if group == "sensors":
             v = m.sensor_voltages(q).tolist()
             out[k:k + len(v)] = v
         elif group == "tips":
             out[k], out[k + 1] = m.tip_lateral(q), m.tip_axial(q)
-        else:
+        elif group == "hub":
             hub = m.hub(t)
             out[k], out[k + 1], out[k + 2] = hub.theta, hub.Omega, hub.Omega_dot
+        else:
+            out[k] = _torque(m, integ, t, left)
         self._missing = self._missing - {group}
 
     # -- life cycle ---------------------------------------------------------------------------------
@@ -241,6 +314,7 @@ class RotatingPipeSlave(GuardedSlave):
         params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
         self._model = PipeModel(params, self.n_modes)
         self._params = params
+        self._model.set_inputs(start_time, **self._driven_values())
         self._integ = NewmarkIntegrator(self._model, start_time)
         self._update_outputs(start_time)
 
@@ -254,14 +328,16 @@ class RotatingPipeSlave(GuardedSlave):
         h_sub = h / n_sub  # equal sub-steps: the Newmark tangent is reused across steps
         v = np.array([self._values[name] for name in self._va])
         integ = self._integ
+        self._model.set_inputs(t, **self._driven_values())
         for _ in range(n_sub):
             integ.step(h_sub, v)
-        self._update_outputs(t + h)
+        self._update_outputs(t + h, left=True)
 
     # -- state ----------------------------------------------------------------------------------------
     def capture(self):
         # the whole integrator, Newton tangent cache included: a restored run continues bit-identically
-        return {"integrator": {k: copy.deepcopy(v) for k, v in vars(self._integ).items() if k != "model"}}
+        return {"integrator": {k: copy.deepcopy(v) for k, v in vars(self._integ).items() if k != "model"},
+                "inputs": self._model.inputs._asdict(), "left": self._point[4]}
 
     def restore(self, core):
         if core is None:
@@ -271,7 +347,8 @@ class RotatingPipeSlave(GuardedSlave):
         params = plant_parameters(self._values, [s.name for s in PARAMETER_SPECS])
         if self._model is None or params != self._params:
             self._model, self._params = PipeModel(params, self.n_modes), params
+        self._model.inputs = InputSegment(**core["inputs"])
         integ = NewmarkIntegrator(self._model)
         vars(integ).update(copy.deepcopy(core["integrator"]))
         self._integ = integ
-        self._update_outputs(self._time)
+        self._update_outputs(self._time, core["left"])
