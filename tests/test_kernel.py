@@ -309,3 +309,42 @@ def test_without_a_compiler_the_numpy_model_runs_and_says_why(tmp_path):
     ref = NewmarkIntegrator(PipeModel(PlantParameters(), 3), backend="numpy")
     ref.advance(0.05, 1e-3, [10.0, -10.0])
     assert out["q"] == ref.q.tolist()  # the numpy result, bit for bit
+
+
+def test_plant_fmu_bundles_and_loads_the_kernel(tmp_path):
+    import zipfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from harness.packaging.build import build_fmus
+
+    (path,) = build_fmus(tmp_path, 3, ["RotatingPipe"])
+    names = zipfile.ZipFile(path).namelist()
+    assert any(n.endswith("fmu_plant/kernel/" + binding.library_name()) for n in names)
+    assert any(n.endswith("fmu_plant/kernel/pipe_kernel.c") for n in names)
+    d = extract(str(path), str(tmp_path / "x"))
+    md = read_model_description(d)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="k")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        for k in range(20):
+            fmu.doStep(k * 1e-3, 1e-3)
+        refs = {v.name: v.valueReference for v in md.modelVariables}
+        tip = fmu.getReal([refs["tip_lateral"]])[0]
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+    # the FMU's bundled copy of the binding (in-process, under the FMU's package name) loaded its own library
+    bundled = [m for name, m in sys.modules.items() if name.endswith("fmu_plant.kernel.binding")
+               and name.startswith("pipecosim_")]
+    assert bundled and all(m._state["lib"] is not None for m in bundled)
+    assert any(str(d) in m._state["lib"]._name for m in bundled)
+    plain = NewmarkIntegrator(PipeModel(PlantParameters(), 3), backend="c")
+    for _ in range(20):
+        plain.step(1e-3)
+    assert tip == plain.model.tip_lateral(plain.q)  # the same C code, bit for bit

@@ -115,8 +115,11 @@ def library_name() -> str:
 def source_hash(cc: list[str] | None = None) -> str:
     """Hash of the kernel sources, the compiler command and the platform (the cache key)."""
     h = hashlib.sha256()
-    for path in SOURCES:  # (missing sources: compile_library reports them)
-        h.update(path.read_bytes())
+    for path in SOURCES:
+        try:
+            h.update(path.read_bytes())
+        except OSError as exc:
+            raise KernelUnavailable(f"the kernel sources cannot be read: {exc}") from exc
     h.update(repr((cc or compiler_command(), sys.platform, sys.maxsize)).encode())
     return h.hexdigest()[:16]
 
@@ -137,6 +140,8 @@ def compile_library(out_dir: str | os.PathLike | None = None, cc: list[str] | No
     with the reason if no compiler exists or compiling fails.
     """
     cc = list(cc) if cc else compiler_command()
+    if not SOURCES[0].is_file():
+        raise KernelUnavailable(f"the kernel sources are not at {SOURCES[0]}")
     if out_dir is None:
         target_dir = cache_dir() / f"kernel-{source_hash(cc)}"
         target = target_dir / library_name()
@@ -202,10 +207,8 @@ def library() -> ctypes.CDLL | None:
                     errors.append(str(exc))
             if _state["lib"] is None and not explicit:
                 try:
-                    if not SOURCES[0].is_file():
-                        raise KernelUnavailable(f"the kernel sources are not at {SOURCES[0]}")
                     _state["lib"] = load_library(compile_library())
-                except KernelUnavailable as exc:
+                except (KernelUnavailable, OSError) as exc:  # OSError: e.g. an unwritable cache directory
                     errors.append(str(exc))
             _state["error"] = "; ".join(errors) if _state["lib"] is None else None
             _state["tried"] = True
