@@ -28,6 +28,7 @@ from .kernel import binding as _kb
 from .model import PipeModel
 
 _EPS = float(np.finfo(float).eps)
+_REALS = (float, int, np.floating)
 
 
 class Integrator:
@@ -319,8 +320,12 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
         self.model = model
         self._km = km = _kb.kernel_model(model)
         self._lib = km.lib
-        self._c_step = km.lib.pk_newmark_step
         self._c_substep = km.lib.pk_newmark_substep
+        # the hot call without ctypes' per-argument conversions: prebuilt argument objects, h written in place
+        self._c_step = km.fast_step
+        self._h = ctypes.c_double(0.0)
+        self._args = (km.ref, km.hub_ref, self._sref, self._h, self._flow_ref, self._msg, ctypes.c_size_t(_kb.MSG_LEN))
+        self._seg = None
         n = model.ndof
         self._views = {k: np.ctypeslib.as_array(getattr(self._s, k))[:n] for k in ("q", "qd", "qdd")}
         self._views["v_a"] = np.ctypeslib.as_array(self._s.v_a)
@@ -396,24 +401,28 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
 
     # -- stepping ------------------------------------------------------------------------------------------
     def step(self, h: float, v_a=None) -> None:
-        if not (isinstance(h, (float, int, np.floating)) and math.isfinite(h) and h > 0):
+        if not (isinstance(h, _REALS) and 0 < h < math.inf):
             raise InputError(f"step size h = {h!r} is not accepted; accepted: a finite number > 0 s")
         flow = self._flow
+        fv = flow.v_a
         if v_a is None:
-            flow.v_a[0] = flow.v_a[1] = 0.0
+            fv[0] = fv[1] = 0.0
         else:
             v = v_a if isinstance(v_a, np.ndarray) and v_a.shape == (2,) else np.asarray(v_a, float).reshape(-1)
             if v.shape != (2,):
                 self.model.check_voltages(v)  # raises with the entry count
-            flow.v_a[0], flow.v_a[1] = v[0], v[1]
+            fv[0], fv[1] = v[0], v[1]
         model = self.model
         seg = model.inputs
         if model._hub_input or model._flow_input or seg.jumped:
-            self._driven_step(h, model.check_voltages(flow.v_a))
+            self._driven_step(h, model.check_voltages(np.array(fv)))
             return
         # prescribed hub and flow: the whole Integrator.step (breakpoints included) in C
-        flow.U, flow.U_dot, flow.F_tip = model._U, 0.0, seg.F_tip  # what PipeModel.hub returns then
-        rc = self._c_step(self._km.ref, self._km.hub_ref, self._sref, h, self._flow_ref, self._msg, _kb.MSG_LEN)
+        if seg is not self._seg:  # what PipeModel.hub returns then: U of the parameters, U_dot = 0, F_tip held
+            flow.U, flow.U_dot, flow.F_tip = model._U, 0.0, seg.F_tip
+            self._seg = seg
+        self._h.value = h
+        rc = self._c_step(*self._args)
         if rc:
             self._check(rc, None if v_a is None else v)
 

@@ -246,6 +246,10 @@ class KernelModel:
                               _ptr(coef, c_double), _ptr(K_pea, c_double), _ptr(P_tip, c_double),
                               _ptr(G_tip, c_double), d.L, d.capacitance, d.U, d.damping_beta, d.v_max)
         self.ref = ctypes.byref(self.struct)
+        # pk_newmark_step without argtypes, from a second handle of the same library: the integrator passes
+        # ready-made ctypes objects of the declared types, so no per-argument conversion runs
+        self.fast_step = ctypes.CDLL(lib._name).pk_newmark_step
+        self.fast_step.restype = c_int
         msg = ctypes.create_string_buffer(MSG_LEN)
         if lib.pk_check_model(self.ref, msg, MSG_LEN) != PK_OK:
             raise KernelUnavailable(msg.value.decode())
