@@ -33,7 +33,7 @@ from harness.cosim.recorder import Recorder
 from harness.cosim.system import System
 from harness.packaging.build import build_fmus
 from harness.studies.monolithic import run_monolithic
-from harness.studies.scenarios import load
+from harness.studies.scenarios import DRIVEN_INPUTS, load
 
 TARGET = 1.25
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,7 +43,7 @@ def cosim(fmu_dir: Path, scenario, stop: float):
     t0 = time.perf_counter()
     plant = FMUInstance(fmu_dir / f"{scenario.plant}.fmu", "plant")
     ctrl = FMUInstance(fmu_dir / f"{scenario.controller}.fmu", "controller")
-    system = System([plant, ctrl])
+    system = System([plant, ctrl], unconnected={"plant": [n for n in DRIVEN_INPUTS if n in plant.variables]})
     system.check()
     master = MasterAlgorithm(system, scenario.step, scenario.master)
     rec = Recorder([(plant, plant.names("output") + plant.names("input"))], capacity=int(stop / 0.01) + 2)

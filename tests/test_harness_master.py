@@ -15,6 +15,7 @@ from harness.cosim.recorder import Recorder
 from harness.cosim.system import System
 from harness.errors import HarnessError
 from harness.studies.monolithic import run_monolithic
+from harness.studies.scenarios import DRIVEN_INPUTS
 
 STOP = 2.0
 FINE = 2.5e-4  # Newmark step of every run of the convergence study; the reference's communication step too
@@ -30,7 +31,7 @@ def cosim(fmus, step, algorithm="jacobi", controller="AdaptiveRobustController",
     plant = FMUInstance(fmus["RotatingPipe"], "plant")
     ctrl = FMUInstance(fmus[controller], "controller")
     try:
-        system = System([plant, ctrl])
+        system = System([plant, ctrl], unconnected={"plant": list(DRIVEN_INPUTS)})  # drive, pump, F_tip: at rest
         system.check()
         master = MasterAlgorithm(system, step, algorithm)
         rec = Recorder([(plant, plant.names("output") + plant.names("input"))])

@@ -15,6 +15,9 @@ controller's v_a on q) has its inputs set before its outputs are read; an algebr
   each one's inputs are set from its sources' current outputs just before it steps, so the controller
   sees the plant's fresh outputs at t_k + h.
 
+Inputs driven by time tables (``harness.cosim.tables.TableInputs``, a scenario's ``inputs``) are set at the
+start of every communication point, before any connection is propagated.
+
 Recording happens at every output interval after the inputs of t_k are set (so a recorded plant input is
 the value held over [t_k, t_k + h)), and at the stop time.
 """
@@ -63,6 +66,7 @@ class MasterAlgorithm:
     algorithm: str = "jacobi"
     start_time: float = 0.0
     order: list = field(default_factory=list)  # instances in dependency order (set by plan())
+    tables: list = field(default_factory=list)  # TableInputs, applied at every communication point
 
     def __post_init__(self):
         if self.algorithm not in ALGORITHMS:
@@ -131,6 +135,8 @@ class MasterAlgorithm:
             inst.setup_experiment(self.start_time, stop_time)
             inst.enter_initialization_mode()
             inst.set_values(values.get(name, {}))
+        for table in self.tables:
+            table.apply(self.start_time)
         self.exchange()
         for name in self.order:
             self.system.instances[name].exit_initialization_mode()
@@ -154,8 +160,11 @@ class MasterAlgorithm:
             exchange = [f for tr in self._jacobi for f in (tr.get, tr.set)]
         for inst in instances:
             inst.time = t0
+        tables = [table.apply for table in self.tables]
         for k in range(n_steps + 1):
             t = t0 + k * h
+            for apply in tables:
+                apply(t)
             if jacobi or k == n_steps:
                 for f in exchange:
                     f()

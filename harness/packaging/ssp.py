@@ -41,7 +41,7 @@ def _fmt(value) -> str:
 
 def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str = SYSTEM_NAME) -> Path:
     """``out_dir/<name>.ssp`` for the closed loop of ``scenario`` (plant and controller FMUs from fmu_dir)."""
-    from harness.studies.scenarios import load
+    from harness.studies.scenarios import load, open_inputs
 
     out_dir = Path(out_dir)
     fmu_dir = Path(fmu_dir) if fmu_dir is not None else out_dir
@@ -52,7 +52,9 @@ def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str
         if not path.is_file():
             raise SSPError(f"writing {name}.ssp: {path} not found (build the FMUs first)")
         comps.append(_Described(path, comp))
-    system = System(comps, connect_by_name(comps), s.unconnected)
+    connections = connect_by_name(comps)
+    fed = {(c.target, c.input) for c in connections}
+    system = System(comps, connections, open_inputs(s.unconnected, comps[0], fed))
     system.check()
     values = system.resolve_settings(s.settings(), strict=True)
 

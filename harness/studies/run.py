@@ -17,9 +17,10 @@ from harness.cosim.master import ALGORITHMS, MasterAlgorithm
 from harness.cosim.recorder import Recorder
 from harness.cosim.ssp import load_ssp
 from harness.cosim.system import System
+from harness.cosim.tables import TableInputs
 from harness.errors import FMUCallError, HarnessError, ScenarioError
 from harness.studies import metrics as metrics_mod
-from harness.studies.scenarios import Scenario, load
+from harness.studies.scenarios import Scenario, load, open_inputs
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
 
@@ -110,13 +111,31 @@ def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_
         for name, path in components:
             instances.append(FMUInstance(path, name))
         plant = next(inst for inst in instances if inst.name == (ssp.plant if ssp is not None else "plant"))
-        system = System(instances, connections=ssp.connections if ssp is not None else None,
-                        unconnected=scenario.unconnected)
+        by_name = {inst.name: inst for inst in instances}
+        driven: dict[str, dict] = {}
+        for (name, port), table in scenario.inputs.items():
+            if name not in by_name:
+                raise ScenarioError(f"scenario {scenario.name!r}: inputs {name}.{port}: no FMU {name!r}; accepted: "
+                                    + ", ".join(by_name))
+            driven.setdefault(name, {})[port] = table
+        tables = [TableInputs(by_name[name], t) for name, t in driven.items()]
+        unconnected = {k: list(v) for k, v in scenario.unconnected.items()}
+        for table in tables:  # table-driven inputs are fed, not left at their start values
+            unconnected.setdefault(table.instance.name, []).extend(table.names)
+        system = System(instances, connections=ssp.connections if ssp is not None else None)
+        fed = {(c.target, c.input) for c in system.connections} | {(t.instance.name, n) for t in tables for n in t.names}
+        system.unconnected = {k: set(v) for k, v in open_inputs(unconnected, plant, fed).items()}
+        for table in tables:
+            clash = [c for c in system.connections if c.target == table.instance.name and c.input in table.names]
+            if clash:
+                c = clash[0]
+                raise ScenarioError(f"scenario {scenario.name!r}: input {c.target}.{c.input} is fed both by "
+                                    f"{c.source}.{c.output} and by a time table")
         system.check()
         values = system.resolve_settings(scenario.settings(), strict=True)
         for inst, vals in system.resolve_settings(list(settings), strict=strict).items():
             values[inst].update(vals)
-        master = MasterAlgorithm(system, scenario.step, scenario.master)
+        master = MasterAlgorithm(system, scenario.step, scenario.master, tables=tables)
         n_out = int(round(scenario.stop_time / scenario.output_interval)) + 2
         recorder = Recorder([(plant, plant.names("output") + plant.names("input"))], capacity=n_out)
         master.initialize(values, scenario.stop_time)

@@ -5,7 +5,13 @@ The shipped file is ``harness/data/scenarios.json``; users may pass their own of
     {"defaults": {"plant": "RotatingPipe", "step": 0.001, "stop_time": 20.0, ...},
      "scenarios": [{"name": ..., "controller": "AdaptiveRobustController" | "path/to/X.fmu",
                     "parameters": {NAME: value}, "plant_parameters": {...}, "controller_parameters": {...},
-                    "twin": "name of the uncontrolled case", "unconnected": {"plant": ["input", ...]}, ...}]}
+                    "twin": "name of the uncontrolled case", "unconnected": {"plant": ["input", ...]},
+                    "inputs": {"INSTANCE.NAME" or "NAME": time table}, ...}]}
+
+``inputs`` drives FMU inputs from time tables (``harness.cosim.tables``): a number, or
+``{"t": [...], "value": [...], "rate": "NAME"}`` (piecewise linear; ``rate`` also sets NAME to the slope), e.g.
+``"plant.Omega_in": {"t": [0, 4, 20], "value": [0, 2, 2], "rate": "Omega_dot_in"}`` with
+``spinup_profile = input``. A bare NAME means the plant's input.
 """
 from __future__ import annotations
 
@@ -16,13 +22,18 @@ from importlib import resources
 from pathlib import Path
 
 from harness.cosim.master import ALGORITHMS
-from harness.errors import ScenarioError
+from harness.cosim.tables import parse_table
+from harness.errors import HarnessError, ScenarioError
 
 SHIPPED = "scenarios.json"
+#: The plant's driven inputs (issue 13): a system model feeds them from a drive or a pump FMU or from time tables
+#: (``inputs``); otherwise they stay at their start values (no forcing, U_in the parameter U's default) and need not
+#: be listed under ``unconnected``.
+DRIVEN_INPUTS = ("Omega_in", "Omega_dot_in", "U_in", "U_dot_in", "F_tip")
 _DEFAULTS = {"plant": "RotatingPipe", "step": 1e-3, "stop_time": 20.0, "output_interval": 0.01, "master": "jacobi",
              "spinup_end": 8.0, "quasi_static_cutoff_hz": 0.4, "settling_band": 0.05}
 _KEYS = set(_DEFAULTS) | {"name", "description", "group", "configuration", "controller", "twin", "parameters",
-                          "plant_parameters", "controller_parameters", "unconnected"}
+                          "plant_parameters", "controller_parameters", "unconnected", "inputs"}
 
 
 @dataclass(frozen=True)
@@ -45,6 +56,7 @@ class Scenario:
     plant_parameters: dict = field(default_factory=dict)
     controller_parameters: dict = field(default_factory=dict)
     unconnected: dict = field(default_factory=dict)
+    inputs: dict = field(default_factory=dict)  # {(instance, input): TimeTable}
 
     def with_(self, **changes) -> "Scenario":
         return replace(self, **changes)
@@ -61,6 +73,22 @@ def _positive(where, key, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise ScenarioError(f"{where}: {key} = {value!r} is not accepted; accepted: a finite number > 0")
     return float(value)
+
+
+def _input_tables(where: str, spec: dict) -> dict:
+    """{"INSTANCE.NAME" or "NAME": table} -> {(instance, NAME): TimeTable}; ScenarioError naming the entry."""
+    out = {}
+    for key, table in spec.items():
+        head, _, rest = key.partition(".")
+        target = (head, rest) if rest else ("plant", key)
+        if not target[1] or target in out:
+            raise ScenarioError(f"{where}: inputs key {key!r} is not accepted; accepted: NAME or INSTANCE.NAME, "
+                                "each input once")
+        try:
+            out[target] = parse_table(table, f"{where}: inputs[{key!r}]")
+        except HarnessError as exc:
+            raise ScenarioError(str(exc)) from None
+    return out
 
 
 def parse(doc: dict, source: str = "scenarios file") -> dict[str, Scenario]:
@@ -85,9 +113,10 @@ def parse(doc: dict, source: str = "scenarios file") -> dict[str, Scenario]:
             merged[key] = _positive(where, key, merged[key]) if key != "spinup_end" or merged[key] else 0.0
         if merged["master"] not in ALGORITHMS:
             raise ScenarioError(f"{where}: master = {merged['master']!r}; accepted: {', '.join(ALGORITHMS)}")
-        for key in ("parameters", "plant_parameters", "controller_parameters", "unconnected"):
+        for key in ("parameters", "plant_parameters", "controller_parameters", "unconnected", "inputs"):
             if not isinstance(merged.get(key, {}), dict):
                 raise ScenarioError(f"{where}: {key!r} must be an object")
+        merged["inputs"] = _input_tables(where, merged.get("inputs", {}))
         if entry["name"] in out:
             raise ScenarioError(f"{where}: the name is used twice")
         out[entry["name"]] = Scenario(**merged)
@@ -110,3 +139,14 @@ def load(path: str | Path | None = None) -> dict[str, Scenario]:
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"scenarios file {path} is not valid JSON ({exc})") from None
     return parse(doc, str(path))
+
+
+def open_inputs(unconnected: dict, plant, fed) -> dict:
+    """``unconnected`` plus the driven inputs the plant instance has (``DRIVEN_INPUTS``) that nothing in ``fed``
+    (a set of (instance, input) pairs: connections and tables) feeds."""
+    out = {k: list(v) for k, v in unconnected.items()}
+    names = set(plant.names("input"))
+    extra = [n for n in DRIVEN_INPUTS if n in names and (plant.name, n) not in fed and n not in out.get(plant.name, [])]
+    if extra:
+        out.setdefault(plant.name, []).extend(extra)
+    return out
