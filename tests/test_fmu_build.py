@@ -71,10 +71,10 @@ def test_plant_ports_parameters_and_defaults(fmus):
     var = {v.name: v for v in md.modelVariables}
     n = N_MODES
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
-    assert inputs == ["v_a[1]", "v_a[2]"]
+    assert inputs == ["v_a[1]", "v_a[2]", "Omega_in", "Omega_dot_in", "U_in", "U_dot_in", "F_tip"]
     expected_outputs = (["v_s[1]", "v_s[2]"] + [f"{c}[{k}]" for c in ("q1", "q2") for k in range(1, n + 1)]
                         + [f"{c}[{k}]" for c in ("q1_dot", "q2_dot") for k in range(1, n + 1)]
-                        + ["tip_lateral", "tip_axial", "Omega", "Omega_dot", "theta"])
+                        + ["tip_lateral", "tip_axial", "Omega", "Omega_dot", "theta", "hub_torque"])
     assert [v.name for v in md.modelVariables if v.causality == "output"] == expected_outputs
     assert all(u.dependencies == [] for u in md.outputs)  # no direct feedthrough
     defaults = PlantParameters()

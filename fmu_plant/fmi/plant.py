@@ -115,6 +115,25 @@ class RotatingPipeSlave(GuardedSlave):
     expected_errors = (ValueError, PlantError)  # PlantError: also DivergenceError, reported as fmi2Error
     description = ("Rotating flexible cantilever pipe conveying fluid with a piezoelectric patch "
                    "(Khajehpour & Azadi, LAJSS 12 (2015) 1042-1060)")
+    #: Model-specific items of the documentation page's Behaviour list (harness/packaging/description.py).
+    behaviour_notes = (
+        "System ports: with spinup_profile = input the hub follows Omega_in and Omega_dot_in, with flow_profile = "
+        "input the flow follows U_in and U_dot_in; F_tip (N, along the rotating frame's +j at the tip) acts in every "
+        "profile. Over a communication step from t_n the rates and F_tip are held and the speeds ramp with them: "
+        "Omega(t) = Omega_in + Omega_dot_in (t - t_n), U(t) = U_in + U_dot_in (t - t_n) (a master has no values of "
+        "the next point; holding Omega while Omega_dot is nonzero would be inconsistent). A drive whose speed "
+        "follows the acceleration it reports feeds the plant without jumps; other jumps restart the integrator "
+        "with a consistent acceleration. A time-varying U adds the unsteady-flow load M U_dot (L - x) w'' "
+        "(Paidoussis & Issid 1974).",
+        "hub_torque (N m) is the torque the hub applies to the pipe, the fluid in it, the layers and the tip mass "
+        "(not to the hub's own inertia), positive in the sense of Omega, in every spinup_profile: the rate of "
+        "their angular momentum plus the angular momentum the fluid carries out at the tip minus what it brings in "
+        "at the root, minus the moment of F_tip. It is the value at the end of the step with the inputs held "
+        "over it, so it has no direct feedthrough; a drive model closes the loop through its own state "
+        "(J dOmega/dt = tau_motor - hub_torque).",
+        "A step over which the flow would reverse (U_in + U_dot_in h < 0) is refused with fmi2Error naming "
+        "U_dot_in; the FMU stays usable and the step can be retried with other inputs.",
+    )
 
     def __init__(self, **kwargs):
         self._model: PipeModel | None = None

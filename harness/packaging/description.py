@@ -193,6 +193,7 @@ fmi2ExitInitializationMode or after fmi2Terminate, fmi2SetupExperiment after fmi
 fmi2EnterInitializationMode, fmi2ExitInitializationMode without it. <code>pipe-cosim check</code> exercises these
 calls, the call sequence, determinism, the FMU state functions and variable steps at run time.</li>
 <li>Capabilities: {", ".join(f"{k}={str(v).lower()}" for k, v in MODEL_OPTIONS.items())}.</li>
+{"".join(f"<li>{e(note)}</li>" for note in getattr(type(instance), "behaviour_notes", ()))}
 </ul>
 <h2>Variables</h2>
 {chr(10).join(rows)}
