@@ -258,62 +258,69 @@ class KernelModel:
         # a driven hub ("input") is stepped with pk_newmark_substep; the profile is then unused
         self.hub = PkHub(PROFILES.get(p.spinup_profile, PROFILES["constant"]), p.omega, p.t_spinup)
         self.hub_ref = ctypes.byref(self.hub)
+        self._buf = np.zeros((3, MAX_DOF))
+        self._bp = tuple(_ptr(self._buf[k], c_double) for k in range(3))
+        self._out = np.zeros(MAX_DOF)
+        self._out_p = _ptr(self._out, c_double)
+        self._inp = PkInputs()
+        self._inp_ref = ctypes.byref(self._inp)
 
     def inputs(self, Omega, Omega_dot, v_a=None, U=None, U_dot=0.0, F_tip=0.0) -> PkInputs:
         v = (0.0, 0.0) if v_a is None else tuple(float(x) for x in v_a)
         return PkInputs(Omega, Omega_dot, self.data.U if U is None else U, U_dot, F_tip, (c_double * NCH)(*v))
 
-    @staticmethod
-    def _vec(x) -> np.ndarray:
-        return np.ascontiguousarray(x, dtype=float)
+    # -- the PipeModel signatures. Arguments are copied into staging buffers whose pointers are made once
+    # (a ctypes pointer per call costs more than the C work), so one KernelModel serves one thread at a time.
+    def _stage(self, q, qd=None, qdd=None, Omega=0.0, Omega_dot=0.0, v_a=None, U=None, U_dot=0.0, F_tip=0.0):
+        m = self.ndof
+        self._buf[0, :m] = q
+        if qd is not None:
+            self._buf[1, :m] = qd
+            self._buf[2, :m] = qdd
+        inp = self._inp
+        inp.Omega, inp.Omega_dot, inp.U, inp.U_dot, inp.F_tip = (
+            Omega, Omega_dot, self.data.U if U is None else U, U_dot, F_tip)
+        if v_a is None:
+            inp.v_a[0] = inp.v_a[1] = 0.0
+        else:
+            inp.v_a[0], inp.v_a[1] = v_a
+        return self._bp
 
-    # the PipeModel signatures
     def residual(self, q, qd, qdd, Omega, Omega_dot, v_a=None, U=None, U_dot=0.0, F_tip=0.0) -> np.ndarray:
-        q, qd, qdd = self._vec(q), self._vec(qd), self._vec(qdd)
-        out = np.empty(self.ndof)
-        inp = self.inputs(Omega, Omega_dot, v_a, U, U_dot, F_tip)
-        self.lib.pk_residual(self.ref, _ptr(q, c_double), _ptr(qd, c_double), _ptr(qdd, c_double),
-                             ctypes.byref(inp), _ptr(out, c_double))
-        return out
+        pq, pqd, pqdd = self._stage(q, qd, qdd, Omega, Omega_dot, v_a, U, U_dot, F_tip)
+        self.lib.pk_residual(self.ref, pq, pqd, pqdd, self._inp_ref, self._out_p)
+        return self._out[:self.ndof].copy()
 
     def jacobians(self, q, qd, qdd, Omega, Omega_dot, v_a=None, U=None, U_dot=0.0, F_tip=0.0):
-        q, qd, qdd = self._vec(q), self._vec(qd), self._vec(qdd)
+        pq, pqd, pqdd = self._stage(q, qd, qdd, Omega, Omega_dot, v_a, U, U_dot, F_tip)
         J = [np.empty((self.ndof, self.ndof)) for _ in range(3)]
-        inp = self.inputs(Omega, Omega_dot, v_a, U, U_dot, F_tip)
-        self.lib.pk_jacobians(self.ref, _ptr(q, c_double), _ptr(qd, c_double), _ptr(qdd, c_double),
-                              ctypes.byref(inp), *[_ptr(j, c_double) for j in J])
+        self.lib.pk_jacobians(self.ref, pq, pqd, pqdd, self._inp_ref, *[_ptr(j, c_double) for j in J])
         return tuple(J)
 
     def newmark_tangent(self, q, qd, qdd, Omega, Omega_dot, v_a, beta_h2, gamma_h, U=None, U_dot=0.0, F_tip=0.0):
-        q, qd, qdd = self._vec(q), self._vec(qd), self._vec(qdd)
+        pq, pqd, pqdd = self._stage(q, qd, qdd, Omega, Omega_dot, v_a, U, U_dot, F_tip)
         T = np.empty((self.ndof, self.ndof))
-        inp = self.inputs(Omega, Omega_dot, v_a, U, U_dot, F_tip)
-        self.lib.pk_tangent(self.ref, _ptr(q, c_double), _ptr(qd, c_double), _ptr(qdd, c_double),
-                            ctypes.byref(inp), beta_h2, gamma_h, 1.0, _ptr(T, c_double))
+        self.lib.pk_tangent(self.ref, pq, pqd, pqdd, self._inp_ref, beta_h2, gamma_h, 1.0, _ptr(T, c_double))
         return T
 
     def mass_matrix(self, q) -> np.ndarray:
-        q = self._vec(q)
         M = np.empty((self.ndof, self.ndof))
-        self.lib.pk_mass_matrix(self.ref, _ptr(q, c_double), _ptr(M, c_double))
+        self.lib.pk_mass_matrix(self.ref, self._stage(q)[0], _ptr(M, c_double))
         return M
 
     def hub_torque(self, q, qd, qdd, Omega, Omega_dot, U=None, U_dot=0.0, F_tip=0.0) -> float:
-        q, qd, qdd = self._vec(q), self._vec(qd), self._vec(qdd)
-        inp = self.inputs(Omega, Omega_dot, None, U, U_dot, F_tip)
-        return self.lib.pk_hub_torque(self.ref, _ptr(q, c_double), _ptr(qd, c_double), _ptr(qdd, c_double),
-                                      ctypes.byref(inp))
+        pq, pqd, pqdd = self._stage(q, qd, qdd, Omega, Omega_dot, None, U, U_dot, F_tip)
+        return self.lib.pk_hub_torque(self.ref, pq, pqd, pqdd, self._inp_ref)
 
     def tip_lateral(self, q) -> float:
-        return self.lib.pk_tip_lateral(self.ref, _ptr(self._vec(q), c_double))
+        return self.lib.pk_tip_lateral(self.ref, self._stage(q)[0])
 
     def tip_axial(self, q) -> float:
-        return self.lib.pk_tip_axial(self.ref, _ptr(self._vec(q), c_double))
+        return self.lib.pk_tip_axial(self.ref, self._stage(q)[0])
 
     def sensor_voltages(self, q) -> np.ndarray:
-        out = np.empty(NCH)
-        self.lib.pk_sensor_voltages(self.ref, _ptr(self._vec(q), c_double), _ptr(out, c_double))
-        return out
+        self.lib.pk_sensor_voltages(self.ref, self._stage(q)[0], self._out_p)
+        return self._out[:NCH].copy()
 
     def hub_motion(self, t: float, left: bool = False) -> tuple[float, float, float]:
         th, om, omd = c_double(), c_double(), c_double()
