@@ -7,7 +7,8 @@
      the explicit exchange (the torque the drive sees lags by one step: at most h/2 max|hub_torque| in total);
    - while the motor is at its limit the hub accelerates at tau_max / (J + I_pipe) (I_pipe in closed form from
      the parameters), the flexible pipe's lag averaging out over several of its periods;
-   - the speed control settles on Omega_ref.
+   - the speed control settles on Omega_ref;
+   - with flow, the steady drive torque is the flow's Coriolis torque M U Omega ((r + L)^2 - r^2).
 2. Inputs from a scenario's time tables (``inputs``): a hub speed table with its slope as the acceleration, a flow
    table with its slope as U_dot, a tip-force table; the recorded plant equals the pure code driven by
    PipeModel.set_inputs with the same values.
@@ -142,6 +143,38 @@ def test_two_way_coupled_spinup_with_a_torque_limited_drive(fmus, drive_fmu):
     assert abs(slope - expected) < 0.01 * expected, (slope, expected)
     # speed control settles on the reference
     assert abs(s["Omega"][-1] - Omega_ref) < 0.01 * Omega_ref
+
+
+def test_coupled_drive_carries_the_coriolis_torque_of_the_flow(fmus, drive_fmu):
+    """With flow the fluid leaves the tip with more angular momentum than it brings in: at constant speed the
+    drive must supply M U Omega ((r + L)^2 - r^2) (rigid estimate; the tip deflection changes it by ~0.4 %), and its
+    proportional speed control settles where Kp (Omega_ref - Omega) equals that torque."""
+    Kp, Omega_ref, U, h, stop = 20.0, 1.0, 1.0, 5e-3, 8.0
+    plant = FMUInstance(fmus["RotatingPipe"], "plant")
+    drive = FMUInstance(drive_fmu, "drive")
+    try:
+        conns = [Connection("plant", "hub_torque", "drive", "hub_torque"),
+                 Connection("drive", "Omega", "plant", "Omega_in"),
+                 Connection("drive", "Omega_dot", "plant", "Omega_dot_in")]
+        left = [n for n in plant.names("input") if n not in ("Omega_in", "Omega_dot_in")]
+        system = System([plant, drive], conns, unconnected={"plant": left})
+        master = MasterAlgorithm(system, h, "jacobi")
+        rec = Recorder([(plant, ["Omega", "hub_torque"]), (drive, ["torque"])])
+        master.initialize({"plant": {"spinup_profile": "input", "U": U},
+                           "drive": {"J": 1.0, "tau_max": 2.0, "Omega_ref": Omega_ref, "Kp": Kp}}, stop)
+        master.run(stop, rec, h)
+        s = rec.series()
+    finally:
+        plant.close()
+        drive.close()
+    late = s["time"] >= 6.0
+    p = PlantParameters(U=U)
+    Om = s["Omega"][late].mean()
+    coriolis = p.fluid_mass_per_length * U * Om * ((p.r_hub + p.L) ** 2 - p.r_hub**2)
+    torque = s["torque"][late].mean()
+    assert abs(torque - coriolis) < 0.01 * coriolis, (torque, coriolis)
+    assert abs(s["hub_torque"][late].mean() - torque) < 1e-3 * torque  # steady: the drive does not accelerate
+    assert abs(Kp * (Omega_ref - Om) - torque) < 1e-3 * torque
 
 
 # ------------------------------------------------------------------------------------------------------------
