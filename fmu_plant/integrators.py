@@ -357,6 +357,7 @@ class KernelNewmarkIntegrator(NewmarkIntegrator):
     qd = property(lambda self: self._views["qd"].copy(), lambda self, v: self._set("qd", v))
     qdd = property(lambda self: self._views["qdd"].copy(), lambda self, v: self._set("qdd", v))
     v_a = property(lambda self: self._views["v_a"].copy(), lambda self, v: self._set("v_a", v))
+    kernel_model = property(lambda self: self._km, doc="the packed model (fmu_plant.kernel.binding.KernelModel)")
     newton_iterations = property(lambda self: self._s.newton_iterations)
     tangent_updates = property(lambda self: self._s.tangent_updates)
     beta = property(lambda self: self._s.beta)

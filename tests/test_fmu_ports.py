@@ -80,7 +80,10 @@ def test_driven_fmu_matches_the_pure_code_bit_for_bit(plant):
             integ.step(hs)
         got = plant.reals(PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD + ["Omega", "Omega_dot", "theta", "hub_torque"])
         hub = model.hub(t + h, left=True)
-        torque = model.hub_torque(integ.q, integ.qd, integ.qdd, hub.Omega, hub.Omega_dot, hub.U, hub.U_dot, hub.F_tip)
+        # the FMU evaluates the torque with the integrator's backend (the kernel's torque terms when compiled)
+        torque_of = integ.kernel_model if integ.backend == "c" else model
+        torque = torque_of.hub_torque(integ.q, integ.qd, integ.qdd, hub.Omega, hub.Omega_dot, hub.U, hub.U_dot,
+                                      hub.F_tip)
         exp = np.concatenate([integ.q, integ.qd, [hub.Omega, hub.Omega_dot, hub.theta, torque]])
         assert np.array_equal(got, exp), (k, got - exp)
     assert abs(plant.get("tip_lateral")) > 1e-4 and abs(plant.get("hub_torque")) > 0.1

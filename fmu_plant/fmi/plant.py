@@ -103,7 +103,10 @@ def _torque(model: PipeModel, integ: NewmarkIntegrator, t: float, left: bool = T
     """hub_torque of the integrator's state at t: after a step its acceleration belongs to the left limit of
     the hub motion at t (the end of the step), at the start to the right limit."""
     hub = model.hub(t, left=left)
-    return model.hub_torque(integ.q, integ.qd, integ.qdd, hub.Omega, hub.Omega_dot, hub.U, hub.U_dot, hub.F_tip)
+    args = (integ.q, integ.qd, integ.qdd, hub.Omega, hub.Omega_dot, hub.U, hub.U_dot, hub.F_tip)
+    if integ.backend == "c":  # the kernel's torque terms: the same polynomial, ~20 times faster than numpy's
+        return integ.kernel_model.hub_torque(*args)
+    return model.hub_torque(*args)
 
 
 class RotatingPipeSlave(GuardedSlave):
