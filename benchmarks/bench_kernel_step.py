@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     print(f"Newmark step, n = 3, default parameters, t = 4 s (mid spin-up), h = {args.h:g} s, "
           f"{args.batches} batches x {args.steps} steps, medians")
     print(f"  numpy          step {med['numpy']:8.2f} us   residual {rmed['numpy']:7.2f} us")
-    print(f"  C via Python   step {med['c']:8.2f} us   residual {rmed['c']:7.2f} us (ctypes wrappers that convert their array arguments)")
+    print(f"  C via Python   step {med['c']:8.2f} us   residual {rmed['c']:7.2f} us (KernelModel.residual: staged copies + one ctypes call)")
     print(f"  C (C loop)     step {c_step:8.2f} us   residual {c_res:7.3f} us   mass matrix {c_mass:.3f} us   "
           f"tangent {c_tan:.3f} us   Newton iterations/step {c_iter:.2f}")
     print(f"  ratio numpy / C: {med['numpy'] / c_step:.0f} (C loop), {med['numpy'] / med['c']:.0f} (via Python); "
