@@ -12,10 +12,11 @@
  *
  *     R[out block] += mono(scalars) * sum T[o, a, b, c] x_a y_b z_c      (order 0..3 arguments)
  *
- * (the hub torque output, a polynomial of degree 4, has terms of up to four arguments)
  * where x, y, z are blocks of the state (q1, q2, q1d, q2d, q1dd, q2dd, n entries each) and mono is a
  * product of powers of the runtime scalars (Omega, Omega_dot, U, U_dot, F_tip, damping_beta). No
- * spatial quadrature runs inside a step. Exact Jacobians follow from the same tensors.
+ * spatial quadrature runs inside a step. Exact Jacobians follow from the same tensors. The hub torque
+ * output (a polynomial of degree 4: dH/dt of the angular momentum and the end terms) is stored the same
+ * way, with terms of up to four arguments.
  *
  * Matrices are row-major, ndof x ndof with ndof = 2 n; q = [q1 (n), q2 (n)].
  */
