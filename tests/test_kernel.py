@@ -348,3 +348,22 @@ def test_plant_fmu_bundles_and_loads_the_kernel(tmp_path):
     for _ in range(20):
         plain.step(1e-3)
     assert tip == plain.model.tip_lateral(plain.q)  # the same C code, bit for bit
+
+
+def test_c_advance_is_the_python_loop_bit_for_bit():
+    # pk_newmark_advance (what a native FMU calls) against KernelNewmarkIntegrator.advance over a ramp breakpoint
+    p = PlantParameters(spinup_profile="ramp", t_spinup=0.3, omega=2.0, U=1.0)
+    model = PipeModel(p, 3)
+    km = binding.kernel_model(model)
+    s = binding.PkNewmark()
+    msg = ctypes.create_string_buffer(binding.MSG_LEN)
+    lib.pk_newmark_init(km.ref, ctypes.byref(s), 0.0, None, None)
+    _, Om, Omd = km.hub_motion(0.0)
+    start = km.inputs(Om, Omd, [0.0, 0.0])
+    assert lib.pk_newmark_restart(km.ref, ctypes.byref(s), ctypes.byref(start), msg, binding.MSG_LEN) == 0
+    flow = km.inputs(0.0, 0.0, [30.0, 0.0])
+    assert lib.pk_newmark_advance(km.ref, km.hub_ref, ctypes.byref(s), 0.5, 7e-3, ctypes.byref(flow), msg,
+                                  binding.MSG_LEN) == 0, msg.value
+    integ = NewmarkIntegrator(model, backend="c")
+    integ.advance(0.5, 7e-3, [30.0, 0.0])
+    assert s.t == integ.t and list(s.q[:6]) == integ.q.tolist() and list(s.qdd[:6]) == integ.qdd.tolist()
