@@ -17,7 +17,6 @@ import time as _time
 
 import numpy as np
 
-from fmu_plant.hub import hub_motion
 from fmu_plant.integrators import NewmarkIntegrator
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import PlantParameters
@@ -74,8 +73,6 @@ def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, 
     rec_v = np.empty((n_out, nc))
     rec_hub = np.empty((n_out, 3))
     j = 0
-    p = model.params
-    omega, t_spin, profile = p.omega, p.t_spinup, p.spinup_profile
     output, advance, pstep = law.output, law.advance, plant.step
     for k in range(n_steps + 1):
         t = k * step
@@ -86,7 +83,7 @@ def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, 
             rec_q[j] = q
             rec_qd[j] = qd
             rec_v[j] = v
-            rec_hub[j] = hub_motion(t, omega, t_spin, profile)
+            rec_hub[j] = model.hub(t)[:3]  # (theta, Omega, Omega_dot); spinup_profile input: set_inputs
             j += 1
         if k == n_steps:
             break
