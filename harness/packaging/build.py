@@ -21,7 +21,9 @@ must differ from what pythonfmu writes:
    same ``Port`` list the slave uses at run time.
 
 The FMU also carries ``resources/requirements.txt`` and ``documentation/index.html`` (ports, parameters,
-units, defaults, sources).
+units, defaults, sources). The plant FMU carries the compiled plant kernel (fmu_plant/kernel, built with
+the same C compiler) next to its binding, and the kernel's C sources; it loads the library through ctypes
+and falls back to compiling the sources, then to the numpy model, where the library cannot be loaded.
 
 The model description and documentation page are in ``description``, the status shim in ``shim``, the
 project metadata in ``metadata``.
@@ -40,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from harness.packaging.compiler import find_compiler
 from harness.packaging.description import MODEL_OPTIONS, documentation_page, extend_model_description
 from harness.packaging.metadata import BUNDLED_TOPS, PROJECT_VERSION, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
 from harness.packaging.shim import INNER_LIBRARY, StatusShim, compile_status_shim
@@ -88,7 +91,8 @@ def _collect(source_root: Path, packages) -> dict[str, bytes]:
             rel = f.relative_to(source_root)
             if "__pycache__" in rel.parts or not f.is_file():
                 continue
-            if f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data"):
+            if (f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data")
+                    or (f.suffix in (".c", ".h") and f.parent.name == "kernel")):
                 files[rel.as_posix()] = f.read_bytes()
     if "fmu_common/__init__.py" in files:  # the FMU reports the version it was built from
         files["fmu_common/__init__.py"] = freeze_version(files["fmu_common/__init__.py"].decode("utf-8")).encode("utf-8")
@@ -181,11 +185,14 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: StatusShim | None = None) -> Path:
-    """Build one FMU into out_dir/<model>.fmu and return its path."""
+              shim: StatusShim | None = None, kernel: Path | None = None) -> Path:
+    """Build one FMU into out_dir/<model>.fmu and return its path (``kernel``: the compiled plant kernel,
+    bundled into the plant FMU)."""
     spec = MODELS[model]
     source_root = Path(source_root or default_source_root())
     files = _collect(source_root, spec.packages)
+    if kernel is not None and model == "RotatingPipe":
+        files[f"fmu_plant/kernel/{kernel.name}"] = kernel.read_bytes()
     digest = hashlib.sha256(f"{model}|n={n_modes}|shim={shim is not None}|v1".encode())
     for rel, content in sorted(files.items()):
         digest.update(rel.encode() + b"\0" + hashlib.sha256(content).digest())
@@ -256,7 +263,27 @@ def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, 
     out_dir = Path(out_dir)
     with tempfile.TemporaryDirectory(prefix="pipe-cosim-shim-") as tmp:
         shim = compile_status_shim(Path(tmp), compiler)
-        return [build_fmu(m, out_dir, n_modes, source_root, shim) for m in names]
+        kernel = compile_kernel(Path(tmp), compiler) if "RotatingPipe" in names else None
+        return [build_fmu(m, out_dir, n_modes, source_root, shim, kernel) for m in names]
+
+
+def compile_kernel(out_dir: Path, compiler: str | None = None) -> Path | None:
+    """The plant kernel compiled into out_dir (fmu_plant/kernel) with the build's compiler (``find_compiler``),
+    or None with a note if it cannot be built (the plant FMU then compiles it where it runs, or runs numpy)."""
+    from fmu_plant.kernel import binding
+
+    cc = find_compiler(compiler)
+    if cc is None:
+        print("pipe-cosim build: note: no C compiler: the plant FMU gets no compiled kernel (it compiles the "
+              "bundled kernel sources where it runs if a compiler is there, else runs the numpy model)",
+              file=sys.stderr)
+        return None
+    try:
+        return binding.compile_library(out_dir, cc=cc)
+    except binding.KernelUnavailable as exc:
+        print(f"pipe-cosim build: note: the plant FMU gets no compiled kernel (it will run the numpy model): {exc}",
+              file=sys.stderr)
+        return None
 
 
 def _validate(path: Path) -> list[str]:
