@@ -340,10 +340,11 @@ def test_plant_fmu_bundles_and_loads_the_kernel(tmp_path):
         fmu.terminate()
         fmu.freeInstance()
     # the FMU's bundled copy of the binding (in-process, under the FMU's package name) loaded its own library
+    # (only this FMU's copy: FMUs loaded earlier in this process, e.g. controllers, bundle the binding unused)
     bundled = [m for name, m in sys.modules.items() if name.endswith("fmu_plant.kernel.binding")
-               and name.startswith("pipecosim_")]
+               and name.startswith("pipecosim_") and str(d) in str(m.__file__)]
     assert bundled and all(m._state["lib"] is not None for m in bundled)
-    assert any(str(d) in m._state["lib"]._name for m in bundled)
+    assert all(str(d) in m._state["lib"]._name for m in bundled)
     plain = NewmarkIntegrator(PipeModel(PlantParameters(), 3), backend="c")
     for _ in range(20):
         plain.step(1e-3)
