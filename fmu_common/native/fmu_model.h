@@ -47,6 +47,7 @@ typedef struct {
     int has_low, low_open, has_high, high_open;
     double low, high;         /* accepted range of a Real or Integer */
     int n_items;              /* Enumeration: items 1..n_items */
+    int only_start;           /* fixed at build time: only the start value is accepted */
     const char* accepted;     /* Port.range_text(): "a finite number in [0, inf) m/s" */
 } fmu_variable;
 

@@ -1,0 +1,403 @@
+"""Native FMUs: plain C FMI 2.0 co-simulation FMUs that need no Python at run time (issue 10, section 2).
+
+``build_native_fmu`` writes ``<out>/<Model>.fmu`` whose ``binaries/linux64/<Model>.so`` is compiled here with
+the system C compiler from the repository's C sources:
+
+- ``fmu_common/native/fmi2_cosim.c``: the FMI 2.0 API, once for every model (``fmu_model.h``);
+- the model file: ``fmu_controller/native/{passive,pd,adaptive_robust}.c`` or ``fmu_plant/native/rotating_pipe.c``
+  (on the compiled kernel ``fmu_plant/kernel/``);
+- ``model_config.h``, generated here: the variable table, the value-reference arrays and the model data
+  (the controllers' pseudo-inverse of the nominal actuator matrix, the plant's kernel tensors).
+
+The variable table, the model description and the documentation page come from the same ``Port`` list as
+the Python FMU of the same name (the Python slave class is instantiated here to get it, exactly as the
+Python build does), so names, value references, units, descriptions, ranges and defaults agree. What differs
+is declared: parameters that change the shape functions or the integrals (geometry, materials, the patch)
+are compiled in. They stay parameters with variability ``fixed`` and min = max = the built value, and only
+that value is accepted (a tool that sets the seed's parameter list gets a clear error instead of a missing
+variable; FMI 2.0 has no constant parameters). ``--set NAME=VALUE`` builds another variant. The FMU also
+carries its C sources (``sources/``), so it can be rebuilt for another platform.
+"""
+from __future__ import annotations
+
+import hashlib
+import html
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from .build import (AUTHOR, MODELS, PROJECT_VERSION, BuildError, _documentation, default_source_root,
+                    extend_model_description)
+
+#: Scalars that stay settable at run time in the native plant (the kernel takes them as runtime scalars
+#: or they only enter the hub profile / the saturation bound); every other plant parameter is compiled in.
+PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "v_max", "damping_beta")
+#: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max.
+CONTROLLER_RUNTIME = ("v_max",)
+
+MODEL_SOURCES = {
+    "RotatingPipe": ("fmu_plant/native/rotating_pipe.c",),
+    "AdaptiveRobustController": ("fmu_controller/native/adaptive_robust.c",),
+    "PDController": ("fmu_controller/native/pd.c",),
+    "PassiveController": ("fmu_controller/native/passive.c",),
+}
+COMMON_SOURCES = ("fmu_common/native/fmi2_cosim.c",)
+INCLUDE_DIRS = ("fmu_common/native", "fmu_controller/native", "fmu_plant/native", "fmu_plant/kernel")
+
+
+class NativeBuildError(BuildError):
+    """A native FMU could not be built (no compiler, a failed compile, a bad --set value)."""
+
+
+def find_compiler(compiler: str | None = None) -> str:
+    cc = compiler or os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc or not shutil.which(cc):
+        raise NativeBuildError(
+            "no C compiler found (looked for $CC, cc, gcc): the native FMUs (dist/native/) are compiled C and "
+            "cannot be built without one; install one (Debian/Ubuntu: apt-get install gcc) or pass --cc; the "
+            "Python FMUs in dist/ do not need it")
+    return cc
+
+
+def fmi_include() -> Path:
+    import fmpy
+
+    return Path(fmpy.__file__).resolve().parent / "c-code"
+
+
+# ---------------------------------------------------------------------------------------------------
+# the port list, as the Python FMU has it, with the build-time values
+def python_slave(model: str, n_modes: int):
+    """An instance of the Python FMU's slave class from the project source (for its ports and to_xml)."""
+    import importlib
+
+    spec = MODELS[model]
+    base = getattr(importlib.import_module(spec.module), spec.cls)
+    cls = type(model, (base,), {"n_modes": int(n_modes), "fmu_guid": ""})
+    with tempfile.TemporaryDirectory(prefix="pipe-cosim-native-") as tmp:
+        return cls(instance_name="pipe-cosim-native-build", resources=tmp)
+
+
+def _value_text(port, value) -> str:
+    if port.type == "Enumeration":
+        return f"{value} ({port.enumeration.items[value - 1]})"
+    if port.type == "Boolean":
+        return "true" if value else "false"
+    unit = f" {port.unit}" if port.unit else ""
+    return f"{value!r}{unit}"
+
+
+def native_ports(model: str, n_modes: int = 3, settings: dict | None = None):
+    """(slave, ports, fixed names) for the native build: the Python FMU's ports with the --set values as
+    starts, and the build-time parameters marked (``port.only_start``) and described as such."""
+    from fmu_plant.parameters import PlantParameters
+
+    slave = python_slave(model, n_modes)
+    ports = slave.ports
+    by_name = {p.name: p for p in ports}
+    settings = dict(settings or {})
+    for name, value in settings.items():
+        port = by_name.get(name)
+        if port is None or port.causality != "parameter":
+            accepted = ", ".join(p.name for p in ports if p.causality == "parameter")
+            raise NativeBuildError(f"--set {name}: {model} has no parameter {name!r}; accepted: {accepted}")
+        if port.type == "Enumeration" and isinstance(value, str):
+            if value not in port.enumeration.items:
+                raise NativeBuildError(f"--set {name}={value} is not accepted; accepted: "
+                                       + ", ".join(port.enumeration.items))
+            value = port.enumeration.items.index(value) + 1
+        try:
+            value = slave.check_value(port, value)
+        except ValueError as exc:
+            raise NativeBuildError(f"--set {name}: {exc}") from None
+        port.start = value
+        slave._values[name] = value
+    if model != "PassiveController":  # the whole physical parameter set must be valid (r_in < r_out, ...)
+        from fmu_plant.fmi.plant import ENUMERATIONS
+
+        physical = {p.name: slave._values[p.name] for p in ports if p.name in PlantParameters.__dataclass_fields__}
+        physical = {k: (ENUMERATIONS[k].items[int(v) - 1] if k in ENUMERATIONS else v) for k, v in physical.items()}
+        try:
+            PlantParameters().replace(**physical)
+        except ValueError as exc:
+            raise NativeBuildError(f"--set: {exc}") from None
+    runtime = PLANT_RUNTIME if model == "RotatingPipe" else CONTROLLER_RUNTIME
+    fixed = []
+    for p in ports:
+        p.only_start = False
+        p.accepted = p.range_text()
+        if p.causality == "parameter" and p.name in PlantParameters.__dataclass_fields__ and p.name not in runtime:
+            fixed.append(p.name)
+            p.only_start = True
+            text = _value_text(p, p.start)
+            if p.type == "Real":
+                p.low = p.high = float(p.start)
+                p.low_open = p.high_open = False
+            p.accepted = (f"{text} only (compiled into this native FMU; pipe-cosim build --native --set "
+                          f"{p.name}=VALUE builds another)")
+            p.description = (f"{p.description.split('; accepted:')[0]}; compiled into this native FMU: only {text} is "
+                             f"accepted (pipe-cosim build --native --set {p.name}=VALUE builds another)")
+    code = by_name.get("fmu_code")
+    if code is not None:
+        code.start = f"pipe-cosim {PROJECT_VERSION} native C"
+        code.description = "Identifies the FMU's code: pipe-cosim version, native C build"
+        slave._values["fmu_code"] = code.start
+    return slave, ports, fixed
+
+
+# ---------------------------------------------------------------------------------------------------
+# generated C
+def _c_string(text: str) -> str:
+    out = []
+    for byte in text.encode():
+        char = chr(byte)
+        out.append(char if 32 <= byte < 127 and char not in '"\\?' else f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def _c_double(x) -> str:
+    x = float(x)
+    if not math.isfinite(x):
+        raise NativeBuildError(f"cannot compile the non-finite number {x!r} into a native FMU")
+    return repr(x)
+
+
+_TYPES = {"Real": "FMU_REAL", "Integer": "FMU_INTEGER", "Enumeration": "FMU_ENUMERATION", "Boolean": "FMU_BOOLEAN",
+          "String": "FMU_STRING"}
+
+
+def _identifier(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]", "_", name).strip("_")
+
+
+def variable_table(ports) -> str:
+    """C source of VARIABLES[] and the VR_* macros/arrays for a port list (value reference = index)."""
+    lines = ["static const fmu_variable VARIABLES[] = {"]
+    for k, p in enumerate(ports):
+        if p.value_reference != k:
+            raise NativeBuildError(f"variable {p.name!r} has value reference {p.value_reference}, expected {k}")
+        numeric = p.type != "String"
+        start = (1.0 if p.start else 0.0) if p.type == "Boolean" else (float(p.start) if numeric and p.start is not None
+                                                                     else 0.0)
+        fields = [
+            f".name = {_c_string(p.name)}", f".type = {_TYPES[p.type]}",
+            f".causality = FMU_{p.causality.upper()}", f".variability = FMU_{p.variability.upper()}",
+            f".unit = {_c_string(p.unit) if p.unit else 'NULL'}", f".start = {_c_double(start)}",
+            f".start_string = {_c_string(str(p.start)) if p.type == 'String' else 'NULL'}",
+            f".has_low = {int(p.low is not None)}", f".low_open = {int(bool(p.low_open))}",
+            f".has_high = {int(p.high is not None)}", f".high_open = {int(bool(p.high_open))}",
+            f".low = {_c_double(p.low) if p.low is not None else '0.0'}",
+            f".high = {_c_double(p.high) if p.high is not None else '0.0'}",
+            f".n_items = {len(p.enumeration.items) if p.enumeration else 0}",
+            f".only_start = {int(getattr(p, 'only_start', False))}",
+            f".accepted = {_c_string(getattr(p, 'accepted', p.range_text()))}",
+        ]
+        lines.append("    {" + ", ".join(fields) + "},")
+    lines.append("};")
+    lines.append(f"#define N_VARIABLES {len(ports)}")
+    arrays: dict[str, list[tuple[int, int]]] = {}
+    for k, p in enumerate(ports):
+        m = re.fullmatch(r"(.+)\[(\d+)\]", p.name)
+        if m:
+            arrays.setdefault(m.group(1), []).append((int(m.group(2)), k))
+        lines.append(f"#define VR_{_identifier(p.name)} {k}")
+    for prefix, items in arrays.items():
+        items.sort()
+        if [i for i, _ in items] != list(range(1, len(items) + 1)):
+            raise NativeBuildError(f"the variables {prefix}[...] are not numbered 1..{len(items)}")
+        lines.append(f"static const size_t VR_{_identifier(prefix)}[{len(items)}] = "
+                     "{" + ", ".join(str(k) for _, k in items) + "};")
+    return "\n".join(lines)
+
+
+def _matrix(name: str, a) -> str:
+    rows = ["{" + ", ".join(_c_double(x) for x in row) + "}" for row in a]
+    return f"static const double {name}[{len(a)}][{len(a[0])}] = {{\n    " + ",\n    ".join(rows) + "\n};"
+
+
+def model_config(model: str, slave, ports, guid: str, n_modes: int) -> str:
+    """model_config.h of one native FMU."""
+    from fmu_plant.model import PipeModel
+
+    parts = [f"/* model_config.h of the native {model} FMU, generated by pipe-cosim build --native. */",
+             "#ifndef PIPECOSIM_MODEL_CONFIG_H", "#define PIPECOSIM_MODEL_CONFIG_H", '#include "fmu_model.h"',
+             f"#define MODEL_IDENTIFIER {_c_string(model)}", f"#define MODEL_GUID {_c_string(guid)}",
+             f"#define N_MODES {int(n_modes)}", f"#define N_CHANNELS {PipeModel.N_CHANNELS}",
+             variable_table(ports)]
+    if model in ("AdaptiveRobustController", "PDController"):
+        import numpy as np
+
+        K, _ = slave._actuator_matrix()  # the Python FMU's K_pea from the (built) nominal parameters
+        parts += ["#define HAS_K_PINV 1", _matrix("K_PINV", np.linalg.pinv(K).tolist())]
+    if model == "RotatingPipe":
+        from .native_plant import plant_config
+
+        parts.append(plant_config(slave, ports, n_modes))
+    parts.append("#endif")
+    return "\n".join(parts) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------------
+def model_sources(model: str, source_root: Path) -> list[Path]:
+    files = [source_root / f for f in COMMON_SOURCES + MODEL_SOURCES[model]]
+    if model == "RotatingPipe":
+        from .native_plant import kernel_sources
+
+        files += kernel_sources(source_root)
+    return files
+
+
+def _headers(source_root: Path) -> list[Path]:
+    return sorted(h for d in INCLUDE_DIRS for h in (source_root / d).glob("*.h"))
+
+
+def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "linux64") -> Path:
+    """Compile the native FMU binary; NativeBuildError with the compiler's output when that fails."""
+    flags = ["-O2", "-std=c99", "-shared"]
+    if target == "linux64":
+        flags += ["-fPIC", "-fvisibility=hidden", "-Wl,-z,defs"]
+    else:  # win64 (mingw-w64): no libgcc DLLs needed at run time
+        flags += ["-static-libgcc", "-Wl,--no-undefined"]
+    cmd = [cc, *flags, *[f"-I{d}" for d in include_dirs], *map(str, sources), "-o", str(out), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise NativeBuildError(f"compiling the native FMU failed ({' '.join(cmd)}):\n{proc.stderr}")
+    return out
+
+
+def _native_documentation(model, slave, ports, n_modes, guid, fixed, runtime) -> str:
+    """The Python FMU's documentation page with the parts about Python replaced by the native build's."""
+    page = _documentation(model, slave, ports, n_modes, "native", guid, True)
+    e = html.escape
+    built = f"""<p>FMI 2.0 co-simulation FMU built by <code>pipe-cosim build --native</code> {e(PROJECT_VERSION)}: plain C
+(<code>binaries/linux64/{e(model)}.so</code>, compiled with the system C compiler; its C sources are in
+<code>sources/</code>). Number of trial functions: <b>n = {n_modes}</b> for each of the stretch s and the lateral
+deflection w2. GUID <code>{e(guid)}</code>.</p>"""
+    fixed_text = ", ".join(f"<code>{e(n)}</code>" for n in fixed) or "none"
+    runtime_text = ", ".join(f"<code>{e(n)}</code>" for n in runtime)
+    requirements = f"""<h2>Requirements</h2>
+<p>None besides an FMI 2.0 importer on a matching platform: the binary needs only the C library and libm (no
+Python, no numpy; it loads nothing at run time). Rebuild it from <code>sources/</code> for another platform.</p>
+<h3>Fixed at build time</h3>
+<p>The parameters that change the shape functions or the spatial integrals are compiled in: {fixed_text}.
+They remain parameters (variability <code>fixed</code>) with min = max = the built value; any other value is
+rejected with fmi2Error naming the variable. <code>pipe-cosim build --native --set NAME=VALUE</code> builds another
+variant. Settable at run time as in the Python FMU: {runtime_text} and every other parameter not listed above.</p>
+"""
+    page = re.sub(r"<p>FMI 2\.0 co-simulation FMU built by .*?</p>", lambda m: built, page, count=1, flags=re.S)
+    page = re.sub(r"<h2>Requirements</h2>.*?(?=<h2>Behaviour</h2>)", lambda m: requirements, page, count=1,
+                  flags=re.S)
+    page = page.replace("fmi2Error, returned by the FMU's status shim (binaries/linux64)", "fmi2Error")
+    page = page.replace("as bytes (header with the GUID, then JSON with exact floats)",
+                        "as bytes (header with the GUID and the sizes, then the exact binary state)")
+    return page
+
+
+def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None = None, compiler: str | None = None,
+                     source_root: Path | None = None, win64_compiler: str | None = None) -> Path:
+    """Build one native FMU into out_dir/<model>.fmu and return its path."""
+    if model not in MODELS:
+        raise NativeBuildError(f"model {model!r} is not accepted; accepted: {', '.join(MODELS)}")
+    cc = find_compiler(compiler)
+    source_root = Path(source_root or default_source_root())
+    slave, ports, fixed = native_ports(model, n_modes, settings)
+    sources = model_sources(model, source_root)
+    headers = _headers(source_root)
+    digest = hashlib.sha256(f"{model}|n={n_modes}|native|v1".encode())
+    for f in sorted(set(sources + headers)):
+        digest.update(f.relative_to(source_root).as_posix().encode() + b"\0" + hashlib.sha256(f.read_bytes()).digest())
+    for p in ports:
+        digest.update(f"{p.name}={p.start!r}|{p.description}".encode())
+    tag = digest.hexdigest()[:12]
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"https://pipe-cosim/native-fmu/{model}/{tag}"))
+    config = model_config(model, slave, ports, guid, n_modes)
+    runtime = [p.name for p in ports if p.causality == "parameter" and p.name not in fixed]
+
+    options = {"needsExecutionTool": False, "canHandleVariableCommunicationStepSize": True,
+               "canInterpolateInputs": False, "canBeInstantiatedOnlyOncePerProcess": False,
+               "canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+    slave.guid = guid
+    xml = slave.to_xml(options)
+    extend_model_description(xml, ports, f"{type(slave).description} (native C build)")
+    xml.set("generationTool", f"pipe-cosim {PROJECT_VERSION} build --native (C, {Path(cc).name})")
+    xml.set("author", AUTHOR)
+    ET.indent(xml)
+    md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
+    doc = _native_documentation(model, slave, ports, n_modes, guid, fixed, runtime)
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="pipe-cosim-native-") as tmp:
+        gen = Path(tmp) / "generated"
+        gen.mkdir()
+        (gen / "model_config.h").write_text(config)
+        includes = [gen, *[source_root / d for d in INCLUDE_DIRS], fmi_include()]
+        so = compile_binary(sources, includes, Path(tmp) / f"{model}.so", cc)
+        dll = None
+        win_cc = win64_compiler or shutil.which("x86_64-w64-mingw32-gcc")
+        if win_cc:
+            dll = compile_binary(sources, includes, Path(tmp) / f"{model}.dll", win_cc, target="win64")
+        target = out_dir / f"{model}.fmu"
+        part = out_dir / f".{model}.fmu.part"
+        with zipfile.ZipFile(part, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", md)
+            z.writestr("documentation/index.html", doc)
+            z.write(so, f"binaries/linux64/{model}.so")
+            if dll is not None:
+                z.write(dll, f"binaries/win64/{model}.dll")
+            for f in sorted(set(sources + headers)):
+                z.write(f, f"sources/{f.name}")
+            z.writestr("sources/model_config.h", config)
+            fmi = fmi_include()
+            for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
+                z.write(fmi / h, f"sources/{h}")
+            z.writestr("sources/README.txt", (
+                f"C sources of the native {model} FMU (pipe-cosim {PROJECT_VERSION}). Rebuild the binary with\n"
+                f"  cc -O2 -std=c99 -shared -fPIC -I. {' '.join(f.name for f in sources)} -o {model}.so -lm\n"
+                "model_config.h is generated by pipe-cosim build --native (variable table and model data).\n"))
+        os.replace(part, target)
+    return target
+
+
+def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, settings: dict | None = None,
+                      compiler: str | None = None) -> list[Path]:
+    names = list(models or MODELS)
+    settings = dict(settings or {})
+    built = []
+    for model in names:
+        slave = python_slave(model, n_modes)
+        mine = {k: v for k, v in settings.items() if k in slave.port}  # --set applies where the name exists
+        built.append(build_native_fmu(model, out_dir, n_modes, mine, compiler))
+    return built
+
+
+def parse_settings(texts) -> dict:
+    """--set NAME=VALUE list -> {name: value} (numbers as float, true/false, enumeration items as text)."""
+    out = {}
+    for text in texts or ():
+        name, sep, raw = text.partition("=")
+        if not sep or not name.strip():
+            raise NativeBuildError(f"--set {text!r} is not accepted; accepted: NAME=VALUE")
+        raw = raw.strip()
+        low = raw.lower()
+        if low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = float(raw)
+            except ValueError:
+                value = raw
+        out[name.strip()] = value
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit("use: pipe-cosim build --native")
