@@ -63,7 +63,7 @@ typedef struct {
 
 /* -- messages --------------------------------------------------------------------------------------- */
 /* Python's repr of a float (shortest round-trip digits; exponent form below 1e-4 and from 1e16). */
-static void repr_double(double x, char* out, size_t size)
+void fmu_repr(double x, char* out, size_t size)
 {
     if (isnan(x)) {
         snprintf(out, size, "nan");
@@ -275,7 +275,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
         return fmi2Error;
     if (!isfinite(startTime)) {
         char why[FMU_MSG], r[40];
-        repr_double(startTime, r, sizeof r);
+        fmu_repr(startTime, r, sizeof r);
         snprintf(why, sizeof why, "startTime = %s is not accepted; accepted: a finite time in s", r);
         return fail(c, "fmi2SetupExperiment", why);
     }
@@ -479,7 +479,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     SET_PROLOGUE("Real")
     for (size_t i = 0; i < nvr; i++) {
         char shown[40];
-        repr_double(value[i], shown, sizeof shown);
+        fmu_repr(value[i], shown, sizeof shown);
         if (set_one(c, "fmi2SetReal", "Real", FMU_REAL, vr[i], value[i], shown) != fmi2OK) status = fmi2Error;
     }
     return status;
@@ -525,8 +525,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     INSTANCE
     (void)noSetFMUStatePriorToCurrentPoint;
     char call[128], rt[40], rh[40], why[2 * FMU_MSG], now[40];
-    repr_double(t, rt, sizeof rt);
-    repr_double(h, rh, sizeof rh);
+    fmu_repr(t, rt, sizeof rt);
+    fmu_repr(h, rh, sizeof rh);
     snprintf(call, sizeof call, "fmi2DoStep(t = %s s, h = %s s)", rt, rh);
     double time = c->st.time;
     if (c->st.failed) {
@@ -538,7 +538,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     } else if (!(isfinite(h) && h > 0)) {
         snprintf(why, sizeof why, "communicationStepSize = %s s is not accepted; accepted: a finite number > 0 s", rh);
     } else if (!(isfinite(t) && fabs(t - time) <= TIME_TOLERANCE * fmax(1.0, fmax(fabs(t), fabs(time))))) {
-        repr_double(time, now, sizeof now);
+        fmu_repr(time, now, sizeof now);
         snprintf(why, sizeof why, "currentCommunicationPoint = %s s is not accepted; accepted: the FMU's time %s s "
                  "(the end of the previous step or of a restored state)", rt, now);
     } else {

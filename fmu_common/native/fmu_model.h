@@ -79,6 +79,10 @@ typedef struct {
     int (*outputs)(const void* core, double* values, fmu_mode mode, double time, char* msg);
 } fmu_model;
 
+/* Provided by the layer: Python's repr of a float ("0.001", "1e-05", "nan"), for messages that quote values
+ * the way the Python FMUs do. */
+void fmu_repr(double x, char* out, size_t size);
+
 /* Defined by the model file. */
 extern const fmu_model FMU_MODEL;
 

@@ -11,13 +11,35 @@
  *
  *   cc -I$(python -c "import fmpy, os; print(os.path.dirname(fmpy.__file__))")/c-code fmi2_host.c -o fmi2_host -ldl
  */
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+#ifdef _WIN32 /* the same host for win64 (cross-compiled with mingw-w64, run under wine): LoadLibrary */
+#include <windows.h>
+#define RTLD_LAZY 0
+#define RTLD_LOCAL 0
+static void* dlopen(const char* path, int flags)
+{
+    (void)flags;
+    return (void*)LoadLibraryA(path);
+}
+static void* dlsym(void* lib, const char* name) { return (void*)GetProcAddress((HMODULE)lib, name); }
+static const char* dlerror(void) { return "LoadLibrary failed"; }
+static int python_loaded(void)
+{
+    static const char* names[] = {"python3.dll", "python310.dll", "python311.dll", "python312.dll", "python313.dll"};
+    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
+        if (GetModuleHandleA(names[i]) != NULL) return 1;
+    return 0;
+}
+#else
+#include <dlfcn.h>
+static int python_loaded(void) { return dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL; }
+#endif
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...)
@@ -51,7 +73,7 @@ int main(int argc, char** argv)
         fprintf(stderr, "usage: %s BINARY GUID RESOURCE_URI STEPS H OUT_VR [VR=VALUE ...]\n", argv[0]);
         return 2;
     }
-    printf("python in process before load: %s\n", dlsym(RTLD_DEFAULT, "Py_IsInitialized") ? "yes" : "no");
+    printf("python in process before load: %s\n", python_loaded() ? "yes" : "no");
     void* lib = dlopen(argv[1], RTLD_LAZY | RTLD_LOCAL);
     if (lib == NULL) {
         printf("dlopen: %s\n", dlerror());
@@ -97,7 +119,7 @@ int main(int argc, char** argv)
     printf("zero step status %d\n", (int)DoStep(c, t, 0.0, fmi2True));
     CHECK(Terminate(c), "fmi2Terminate");
     FreeInstance(c);
-    printf("python in process after run: %s\n", dlsym(RTLD_DEFAULT, "Py_IsInitialized") ? "yes" : "no");
+    printf("python in process after run: %s\n", python_loaded() ? "yes" : "no");
     free(in_vr);
     free(in_value);
     return 0;
