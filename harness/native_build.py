@@ -327,6 +327,8 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
     slave.guid = guid
     xml = slave.to_xml(options)
     extend_model_description(xml, ports, f"{type(slave).description} (native C build)")
+    for sv, p in zip(xml.find("ModelVariables"), ports):  # pythonfmu wrote the descriptions registered at start
+        sv.set("description", p.description)
     xml.set("generationTool", f"pipe-cosim {PROJECT_VERSION} build --native (C, {Path(cc).name})")
     xml.set("author", AUTHOR)
     ET.indent(xml)

@@ -124,7 +124,16 @@ static void log_message(Instance* c, fmi2Status status, const char* category, co
     for (size_t i = 0; !on && i < N_CATEGORIES; i++)
         on = c->logging_on && c->category_on[i] && (strcmp(category, CATEGORIES[i]) == 0 || i == LOG_ALL);
     if (!on) return;
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", message);
+    /* the message is the format (importers whose logger does not format, such as FMPy's Python callbacks,
+     * show it as is): '%' escaped, as the status shim of the Python FMUs does */
+    char escaped[6 * FMU_MSG];
+    size_t n = 0;
+    for (const char* p = message; *p && n + 2 < sizeof escaped; p++) {
+        escaped[n++] = *p;
+        if (*p == '%') escaped[n++] = '%';
+    }
+    escaped[n] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, escaped);
 }
 
 static fmi2Status error(Instance* c, const char* format, ...)
