@@ -39,7 +39,8 @@ from .build import (AUTHOR, MODELS, PROJECT_VERSION, BuildError, _documentation,
 
 #: Scalars that stay settable at run time in the native plant (the kernel takes them as runtime scalars
 #: or they only enter the hub profile / the saturation bound); every other plant parameter is compiled in.
-PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "v_max", "damping_beta")
+PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "v_max", "damping_beta",
+                 "piezo_stiffness")  # a kernel data set per value is compiled in (harness/native_plant.py)
 #: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max.
 CONTROLLER_RUNTIME = ("v_max",)
 
@@ -341,6 +342,13 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
         gen = Path(tmp) / "generated"
         gen.mkdir()
         (gen / "model_config.h").write_text(config)
+        generated = [gen / "model_config.h"]
+        if model == "RotatingPipe":
+            from .native_plant import plant_data_sources
+
+            data = plant_data_sources(slave, ports, n_modes, gen)
+            sources = sources + data
+            generated += data + [gen / "plant_data.h"]
         includes = [gen, *[source_root / d for d in INCLUDE_DIRS], fmi_include()]
         so = compile_binary(sources, includes, Path(tmp) / f"{model}.so", cc)
         dll = None
@@ -355,9 +363,8 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
             z.write(so, f"binaries/linux64/{model}.so")
             if dll is not None:
                 z.write(dll, f"binaries/win64/{model}.dll")
-            for f in sorted(set(sources + headers)):
+            for f in sorted(set(sources + headers + generated)):
                 z.write(f, f"sources/{f.name}")
-            z.writestr("sources/model_config.h", config)
             fmi = fmi_include()
             for h in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
                 z.write(fmi / h, f"sources/{h}")
