@@ -43,9 +43,9 @@ def main(argv=None) -> int:
 
         return run_modes(args)
     if args.command == "build":
-        from harness.packaging.build import run_build
+        from harness.packaging.command import run_build_command
 
-        return run_build(args)
+        return run_build_command(args)
     if args.command == "run":
         from harness.studies.run import run_command
 

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import fmpy
 
-from harness.native_build import build_native_fmus
+from harness.packaging.native_fmu import build_native_fmus
 
-NATIVE_MODELS = ("AdaptiveRobustController", "PDController", "PassiveController")
+NATIVE_MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
 HOST_SOURCE = Path(__file__).parent / "native" / "fmi2_host.c"
 _BUILDS: dict[str, dict[str, Path]] = {}
 

@@ -22,7 +22,7 @@ from fmpy.fmi1 import FMICallException
 from fmu_support import Instance, built_fmus, expect_error
 from native_support import NATIVE_MODELS, clean_env, compile_host, native_fmus
 
-from harness.check import run_checks
+from harness.check.runner import run_checks
 
 CONTROLLERS = ("AdaptiveRobustController", "PDController", "PassiveController")
 H = 1e-3
@@ -121,9 +121,11 @@ def test_same_variables_as_the_python_fmu(native, python_fmus, model):
     for a, b in zip(py.modelVariables, nat.modelVariables):
         if a.name == "fmu_code":
             continue
-        if b.min is not None and b.min == b.max and (a.min, a.max) != (b.min, b.max):  # compiled in: declared, same default
+        if "compiled into this native FMU" in b.description:  # declared as such, same default, min = max = it
             fixed.append(a.name)
-            assert float(b.start) == float(a.start) and "compiled into this native FMU" in b.description
+            assert b.start == a.start and b.causality == "parameter" and b.variability == "fixed"
+            if b.type == "Real":
+                assert float(b.min) == float(b.max) == float(b.start)
         else:
             assert (a.start, a.min, a.max, a.description) == (b.start, b.min, b.max, b.description), a.name
     for section in ("UnitDefinitions", "TypeDefinitions", "DefaultExperiment", "LogCategories"):

@@ -437,23 +437,25 @@ static const char* kind_of(const fmu_variable* v)
     return v->causality == FMU_INPUT ? "input" : v->causality == FMU_PARAMETER ? "parameter" : "variable";
 }
 
-/* Port.check plus the model's check; 0 when x is accepted */
+/* the model's check (as a Python slave's check_value, it comes first: e.g. v_a against v_max), then Port.check;
+ * 0 when x is accepted */
 static int rejected(Instance* c, const char* call, const fmu_variable* v, fmi2ValueReference vr, double x,
                     const char* shown)
 {
     char accepted[FMU_MSG] = "";
-    int bad = 0;
-    if (v->type == FMU_REAL) {
-        bad = !isfinite(x) || (v->has_low && (x < v->low || (v->low_open && x == v->low))) ||
-              (v->has_high && (x > v->high || (v->high_open && x == v->high)));
-    } else if (v->type == FMU_ENUMERATION) {
-        bad = x < 1 || x > v->n_items;
-    } else if (v->type == FMU_INTEGER) {
-        bad = (v->has_low && x < v->low) || (v->has_high && x > v->high);
+    int bad = FMU_MODEL.check != NULL && FMU_MODEL.check(c->values, vr, x, accepted) != 0;
+    if (!bad) {
+        if (v->type == FMU_REAL) {
+            bad = !isfinite(x) || (v->has_low && (x < v->low || (v->low_open && x == v->low))) ||
+                  (v->has_high && (x > v->high || (v->high_open && x == v->high)));
+        } else if (v->type == FMU_ENUMERATION) {
+            bad = x < 1 || x > v->n_items;
+        } else if (v->type == FMU_INTEGER) {
+            bad = (v->has_low && x < v->low) || (v->has_high && x > v->high);
+        }
+        bad = bad || (v->only_start && x != v->start);
+        if (bad) snprintf(accepted, sizeof accepted, "%s", v->accepted);
     }
-    bad = bad || (v->only_start && x != v->start);
-    if (bad) snprintf(accepted, sizeof accepted, "%s", v->accepted);
-    if (!bad && FMU_MODEL.check != NULL) bad = FMU_MODEL.check(c->values, vr, x, accepted) != 0;
     if (!bad) return 0;
     const char* unit = v->type == FMU_REAL && v->unit && *v->unit ? v->unit : NULL;
     error(c, "%s: %s '%s' = %s%s%s is not accepted; accepted: %s", call, kind_of(v), v->name, shown,

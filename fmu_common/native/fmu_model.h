@@ -58,7 +58,7 @@ typedef struct {
     size_t n_variables;
     size_t core_size; /* bytes of the model's core state (a struct without pointers) */
 
-    /* Optional: a further check of a value that passed the table's range check (e.g. |v_a| <= v_max).
+    /* Optional: the model's own check of a value, made before the table's range check (e.g. |v_a| <= v_max).
      * Return 0 to accept, else write the accepted range ("a finite voltage in [-v_max, v_max] = ...") into
      * accepted; the layer then reports "<call>: input 'v_a[1]' = 1e9 V is not accepted; accepted: <that>". */
     int (*check)(const double* values, size_t vr, double value, char* accepted);

@@ -313,4 +313,11 @@ def add_build_arguments(parser) -> None:
     parser.add_argument("--out", default="dist", metavar="DIR", help="output directory (default dist/)")
     parser.add_argument("--model", action="append", choices=list(MODELS), metavar="NAME",
                         help="build only this FMU (repeatable): " + ", ".join(MODELS))
-    parser.add_argument("--cc", default=None, metavar="CC", help="C compiler for the FMI status shim (default: cc)")
+    parser.add_argument("--cc", default=None, metavar="CC",
+                        help="C compiler for the FMI status shim and the native FMUs (default: $CC, cc)")
+    parser.add_argument("--native", action="store_true",
+                        help="build only the native FMUs (plain C, no Python at run time) into OUT/native/; "
+                             "without it they are built after the Python FMUs when a C compiler is found")
+    parser.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
+                        help="with --native: build the native FMUs with this parameter value compiled in "
+                             "(geometry, materials, patch) or as the default (repeatable)")

@@ -126,7 +126,30 @@ Python 3 installation directory on <code>PATH</code>), and numpy and scipy must 
 win64 binary is built by PythonFMU's project and not tested by pipe-cosim.</p>"""
 
 
-def documentation_page(model: str, instance, ports, n_modes: int, tag: str, guid: str, shim: bool) -> str:
+def _native_html(model: str, guid: str, n_modes: int, native: dict) -> tuple[str, str]:
+    """(build paragraph, requirements section) of a native FMU's page (harness/packaging/native_fmu.py)."""
+    e = html.escape
+    built = f"""<p>FMI 2.0 co-simulation FMU built by <code>pipe-cosim build --native</code> {e(PROJECT_VERSION)}: plain C
+(<code>binaries/linux64/{e(model)}.so</code>, compiled with the system C compiler, and <code>binaries/win64</code>
+where mingw-w64 was found; the C sources are in <code>sources/</code>). Number of trial functions: <b>n = {n_modes}</b>
+for each of the stretch s and the lateral deflection w2 (fixed per build). GUID <code>{e(guid)}</code>.</p>"""
+    fixed = ", ".join(f"<code>{e(n)}</code>" for n in native["fixed"]) or "none"
+    runtime = ", ".join(f"<code>{e(n)}</code>" for n in native["runtime"]) or "none"
+    requirements = f"""<h2>Requirements</h2>
+<p>None besides an FMI 2.0 importer on a matching platform: the binary needs only the C library and libm (no
+Python, no numpy; it loads nothing at run time). For another platform, compile <code>sources/</code>
+(<code>sources/README.txt</code>).</p>
+<h3>Fixed at build time</h3>
+<p>The parameters that change the shape functions or the spatial integrals are compiled in: {fixed}. They remain
+parameters (variability <code>fixed</code>) with min = max = the built value; another value is rejected with
+fmi2Error naming the variable. <code>pipe-cosim build --native --set NAME=VALUE</code> builds another variant.
+Settable as in the Python FMU: {runtime}.</p>"""
+    return built, requirements
+
+
+def documentation_page(model: str, instance, ports, n_modes: int, tag: str, guid: str, shim: bool,
+                       native: dict | None = None) -> str:
+    """The FMU's documentation/index.html; ``native`` (fixed and runtime parameter names) for a native FMU."""
     e = html.escape
     groups: dict[str, list] = {}
     for p in ports:
@@ -158,6 +181,23 @@ def documentation_page(model: str, instance, ports, n_modes: int, tag: str, guid
     status = ("fmi2Error, returned by the FMU's status shim (binaries/linux64)" if shim else
               "a log message with status error; this build has no status shim, so the call returns fmi2OK "
               "(fmi2Set*) or fmi2Discard (fmi2DoStep)")
+    built = f"""<p>FMI 2.0 co-simulation FMU built by <code>pipe-cosim build</code> {e(PROJECT_VERSION)} with PythonFMU.
+Number of trial functions: <b>n = {n_modes}</b> for each of the stretch s and the lateral deflection w2 (fixed per
+build; constant variable <code>n_modes</code>). GUID <code>{e(guid)}</code>; bundled code package
+<code>pipecosim_{e(tag)}</code>.</p>"""
+    requirements = f"""<h2>Requirements</h2>
+<p>Python {e(PYTHON_REQUIREMENT)} with {e(reqs)} (<code>resources/requirements.txt</code>) in the importing process;
+the FMU carries its own copy of the project code and of PythonFMU's Python package. Binaries: linux64
+{"(pythonfmu library behind the pipe-cosim status shim)" if shim else "(pythonfmu library)"}, win64 (pythonfmu
+library).</p>
+{_runtime_html(shim)}"""
+    state_bytes = "header with the GUID, then JSON with exact floats"
+    options = MODEL_OPTIONS
+    if native is not None:
+        built, requirements = _native_html(model, guid, n_modes, native)
+        status = "fmi2Error"
+        state_bytes = "header with the GUID and the sizes, then the exact binary state; other bytes are refused"
+        options = dict(MODEL_OPTIONS, needsExecutionTool=False)
     de = type(instance).default_experiment
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{e(model)}</title>
@@ -166,17 +206,9 @@ td,th{{border:1px solid #bbb;padding:2px 6px;vertical-align:top;text-align:left}
 </head><body>
 <h1>{e(model)}</h1>
 <p>{e(type(instance).description)}.</p>
-<p>FMI 2.0 co-simulation FMU built by <code>pipe-cosim build</code> {e(PROJECT_VERSION)} with PythonFMU.
-Number of trial functions: <b>n = {n_modes}</b> for each of the stretch s and the lateral deflection w2 (fixed per
-build; constant variable <code>n_modes</code>). GUID <code>{e(guid)}</code>; bundled code package
-<code>pipecosim_{e(tag)}</code>.</p>
+{built}
 <p>Author: {e(AUTHOR)}. Version {e(PROJECT_VERSION)}. License: {e(LICENSE)}. {e(COPYRIGHT)}.</p>
-<h2>Requirements</h2>
-<p>Python {e(PYTHON_REQUIREMENT)} with {e(reqs)} (<code>resources/requirements.txt</code>) in the importing process;
-the FMU carries its own copy of the project code and of PythonFMU's Python package. Binaries: linux64
-{"(pythonfmu library behind the pipe-cosim status shim)" if shim else "(pythonfmu library)"}, win64 (pythonfmu
-library).</p>
-{_runtime_html(shim)}
+{requirements}
 <h2>Behaviour</h2>
 <ul>
 <li>Default experiment: start {de.start_time} s, stop {de.stop_time} s, step {de.step_size} s; variable
@@ -186,13 +218,13 @@ give {status}, with a message naming the variable, the value and the accepted ra
 previous one in place; after a failed step or initialisation the FMU refuses further steps until fmi2Reset or
 fmi2SetFMUstate.</li>
 <li>fmi2GetFMUstate/fmi2SetFMUstate save and restore the whole state (variables, integrator or control-law internals)
-as deep copies; fmi2SerializeFMUstate writes it as bytes (header with the GUID, then JSON with exact floats).</li>
+as deep copies; fmi2SerializeFMUstate writes it as bytes ({state_bytes}).</li>
 <li>Fixed parameters can be set up to fmi2ExitInitializationMode, tunable ones also between steps.</li>
 <li>Calls the FMI 2.0 co-simulation state machine does not allow give {status}: fmi2DoStep before
 fmi2ExitInitializationMode or after fmi2Terminate, fmi2SetupExperiment after fmi2EnterInitializationMode, a second
 fmi2EnterInitializationMode, fmi2ExitInitializationMode without it. <code>pipe-cosim check</code> exercises these
 calls, the call sequence, determinism, the FMU state functions and variable steps at run time.</li>
-<li>Capabilities: {", ".join(f"{k}={str(v).lower()}" for k, v in MODEL_OPTIONS.items())}.</li>
+<li>Capabilities: {", ".join(f"{k}={str(v).lower()}" for k, v in options.items())}.</li>
 </ul>
 <h2>Variables</h2>
 {chr(10).join(rows)}

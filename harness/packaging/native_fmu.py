@@ -21,7 +21,6 @@ carries its C sources (``sources/``), so it can be rebuilt for another platform.
 from __future__ import annotations
 
 import hashlib
-import html
 import math
 import os
 import re
@@ -34,8 +33,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .build import (AUTHOR, MODELS, PROJECT_VERSION, BuildError, _documentation, default_source_root,
-                    extend_model_description)
+from harness.packaging.build import MODELS, default_source_root
+from harness.packaging.description import documentation_page, extend_model_description
+from harness.packaging.metadata import AUTHOR, PROJECT_VERSION, BuildError
 
 #: Scalars that stay settable at run time in the native plant (the kernel takes them as runtime scalars
 #: or they only enter the hub profile / the saturation bound); every other plant parameter is compiled in.
@@ -239,7 +239,7 @@ def model_config(model: str, slave, ports, guid: str, n_modes: int) -> str:
         K, _ = slave._actuator_matrix()  # the Python FMU's K_pea from the (built) nominal parameters
         parts += ["#define HAS_K_PINV 1", _matrix("K_PINV", np.linalg.pinv(K).tolist())]
     if model == "RotatingPipe":
-        from .native_plant import plant_config
+        from harness.packaging.native_plant import plant_config
 
         parts.append(plant_config(slave, ports, n_modes))
     parts.append("#endif")
@@ -250,7 +250,7 @@ def model_config(model: str, slave, ports, guid: str, n_modes: int) -> str:
 def model_sources(model: str, source_root: Path) -> list[Path]:
     files = [source_root / f for f in COMMON_SOURCES + MODEL_SOURCES[model]]
     if model == "RotatingPipe":
-        from .native_plant import kernel_sources
+        from harness.packaging.native_plant import kernel_sources
 
         files += kernel_sources(source_root)
     return files
@@ -272,34 +272,6 @@ def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "lin
     if proc.returncode != 0:
         raise NativeBuildError(f"compiling the native FMU failed ({' '.join(cmd)}):\n{proc.stderr}")
     return out
-
-
-def _native_documentation(model, slave, ports, n_modes, guid, fixed, runtime) -> str:
-    """The Python FMU's documentation page with the parts about Python replaced by the native build's."""
-    page = _documentation(model, slave, ports, n_modes, "native", guid, True)
-    e = html.escape
-    built = f"""<p>FMI 2.0 co-simulation FMU built by <code>pipe-cosim build --native</code> {e(PROJECT_VERSION)}: plain C
-(<code>binaries/linux64/{e(model)}.so</code>, compiled with the system C compiler; its C sources are in
-<code>sources/</code>). Number of trial functions: <b>n = {n_modes}</b> for each of the stretch s and the lateral
-deflection w2. GUID <code>{e(guid)}</code>.</p>"""
-    fixed_text = ", ".join(f"<code>{e(n)}</code>" for n in fixed) or "none"
-    runtime_text = ", ".join(f"<code>{e(n)}</code>" for n in runtime)
-    requirements = f"""<h2>Requirements</h2>
-<p>None besides an FMI 2.0 importer on a matching platform: the binary needs only the C library and libm (no
-Python, no numpy; it loads nothing at run time). Rebuild it from <code>sources/</code> for another platform.</p>
-<h3>Fixed at build time</h3>
-<p>The parameters that change the shape functions or the spatial integrals are compiled in: {fixed_text}.
-They remain parameters (variability <code>fixed</code>) with min = max = the built value; any other value is
-rejected with fmi2Error naming the variable. <code>pipe-cosim build --native --set NAME=VALUE</code> builds another
-variant. Settable at run time as in the Python FMU: {runtime_text} and every other parameter not listed above.</p>
-"""
-    page = re.sub(r"<p>FMI 2\.0 co-simulation FMU built by .*?</p>", lambda m: built, page, count=1, flags=re.S)
-    page = re.sub(r"<h2>Requirements</h2>.*?(?=<h2>Behaviour</h2>)", lambda m: requirements, page, count=1,
-                  flags=re.S)
-    page = page.replace("fmi2Error, returned by the FMU's status shim (binaries/linux64)", "fmi2Error")
-    page = page.replace("as bytes (header with the GUID, then JSON with exact floats)",
-                        "as bytes (header with the GUID and the sizes, then the exact binary state)")
-    return page
 
 
 def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None = None, compiler: str | None = None,
@@ -334,7 +306,8 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
     xml.set("author", AUTHOR)
     ET.indent(xml)
     md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
-    doc = _native_documentation(model, slave, ports, n_modes, guid, fixed, runtime)
+    doc = documentation_page(model, slave, ports, n_modes, tag, guid, shim=False,
+                             native={"fixed": fixed, "runtime": runtime, "sources": [f.name for f in sources]})
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -344,7 +317,7 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
         (gen / "model_config.h").write_text(config)
         generated = [gen / "model_config.h"]
         if model == "RotatingPipe":
-            from .native_plant import plant_data_sources
+            from harness.packaging.native_plant import plant_data_sources
 
             data = plant_data_sources(slave, ports, n_modes, gen)
             sources = sources + data
@@ -380,6 +353,13 @@ def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, sett
                       compiler: str | None = None) -> list[Path]:
     names = list(models or MODELS)
     settings = dict(settings or {})
+    known = set()
+    for model in names:
+        known |= {p.name for p in python_slave(model, n_modes).ports if p.causality == "parameter"}
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise NativeBuildError(f"--set {unknown[0]}: no FMU of this build has a parameter {unknown[0]!r}; accepted: "
+                               + ", ".join(sorted(known)))
     built = []
     for model in names:
         slave = python_slave(model, n_modes)
@@ -408,5 +388,33 @@ def parse_settings(texts) -> dict:
     return out
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit("use: pipe-cosim build --native")
+def run_native_build(args, required: bool) -> int:
+    """The native part of ``pipe-cosim build`` (``required``: --native was given, so no compiler is an error)."""
+    from fmpy.validation import validate_fmu
+
+    out = Path(args.out) / "native"
+    try:
+        settings = parse_settings(args.set)
+        find_compiler(args.cc)
+    except NativeBuildError as exc:
+        if required or args.set:
+            print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"pipe-cosim build: note: native FMUs not built: {exc}", file=sys.stderr)
+        return 0
+    try:
+        paths = build_native_fmus(out, args.modes, args.model or None, settings, args.cc)
+    except BuildError as exc:
+        print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
+        return 2
+    status = 0
+    for path in paths:
+        problems = validate_fmu(str(path))
+        binaries = sorted(n.split("/")[1] for n in zipfile.ZipFile(path).namelist() if n.startswith("binaries/")
+                          and not n.endswith("/"))
+        print(f"{path}  ({path.stat().st_size // 1024} KiB, n = {args.modes}, native C: {', '.join(binaries)}): "
+              + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
+        for p in problems:
+            print(f"    {p}")
+            status = 1
+    return status
