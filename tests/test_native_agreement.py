@@ -1,0 +1,61 @@
+"""Native FMUs against the Python FMUs in the harness, over the four seed cases in both configurations.
+
+For each case (omega, U) of the seed and each configuration (seed-appendix: no layer stiffness; full), the
+scenario of harness/data/scenarios.json with the adaptive-robust controller is co-simulated three times:
+Python plant + Python controller (the reference), native plant + Python controller (the plant alone swapped)
+and native plant + native controller (the whole loop native). Both must follow the reference to 1e-9 of its
+peak tip deflection, and so must the actuator voltages to 1e-9 of v_max.
+
+The default span is 2 s of the 20 s scenarios (the spin-up's first quarter, with the controller saturating
+in most cases) to keep the test fast; ``PIPECOSIM_NATIVE_AGREEMENT_STOP=20`` runs the full scenarios (about
+two minutes; the result of that run is in docs/interop.md).
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from fmu_support import built_fmus
+from native_support import native_fmus
+
+from harness.studies.run import run_scenario
+from harness.studies.scenarios import load
+
+STOP = float(os.environ.get("PIPECOSIM_NATIVE_AGREEMENT_STOP", "2.0"))
+TOLERANCE = 1e-9
+CASES = [f"{config}-w{w}-u{u}-ar" for config in ("appendix", "full") for w in (1, 2) for u in ("0.5", "1")]
+
+
+@pytest.fixture(scope="module")
+def native(tmp_path_factory):
+    return native_fmus(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def python_fmus(tmp_path_factory):
+    return built_fmus(tmp_path_factory)
+
+
+def _run(scenario, plant, controller):
+    result = run_scenario(scenario.with_(stop_time=STOP), plant, controller, None, progress=False)
+    assert result.error is None, result.error
+    return result.series
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_native_plant_and_loop_follow_the_python_pair(native, python_fmus, case):
+    scenario = load()[case]
+    controller = scenario.controller
+    reference = _run(scenario, python_fmus["RotatingPipe"], python_fmus[controller])
+    plant_only = _run(scenario, native["RotatingPipe"], python_fmus[controller])
+    loop = _run(scenario, native["RotatingPipe"], native[controller])
+    peak = np.max(np.abs(reference["tip_lateral"]))
+    assert peak > 1e-4  # the pipe has moved
+    v_max = 200.0
+    for label, series in (("native plant", plant_only), ("native plant + native controller", loop)):
+        assert len(series["time"]) == len(reference["time"])
+        tip = np.max(np.abs(series["tip_lateral"] - reference["tip_lateral"])) / peak
+        volts = max(np.max(np.abs(series[v] - reference[v])) for v in ("v_a[1]", "v_a[2]")) / v_max
+        assert tip <= TOLERANCE, f"{label}: tip deviation {tip:.3g} of the peak"
+        assert volts <= TOLERANCE, f"{label}: voltage deviation {volts:.3g} of v_max"
