@@ -439,8 +439,7 @@ static const char* kind_of(const fmu_variable* v)
 
 /* the model's check (as a Python slave's check_value, it comes first: e.g. v_a against v_max), then Port.check;
  * 0 when x is accepted */
-static int rejected(Instance* c, const char* call, const fmu_variable* v, fmi2ValueReference vr, double x,
-                    const char* shown)
+static int rejected(Instance* c, const char* call, const fmu_variable* v, fmi2ValueReference vr, double x)
 {
     char accepted[FMU_MSG] = "";
     int bad = FMU_MODEL.check != NULL && FMU_MODEL.check(c->values, vr, x, accepted) != 0;
@@ -457,6 +456,13 @@ static int rejected(Instance* c, const char* call, const fmu_variable* v, fmi2Va
         if (bad) snprintf(accepted, sizeof accepted, "%s", v->accepted);
     }
     if (!bad) return 0;
+    char shown[40]; /* the value as the Python FMU quotes it (formatted only for a message: repr is slow) */
+    if (v->type == FMU_REAL)
+        fmu_repr(x, shown, sizeof shown);
+    else if (v->type == FMU_BOOLEAN)
+        snprintf(shown, sizeof shown, "%s", x != 0.0 ? "True" : "False");
+    else
+        snprintf(shown, sizeof shown, "%d", (int)x);
     const char* unit = v->type == FMU_REAL && v->unit && *v->unit ? v->unit : NULL;
     error(c, "%s: %s '%s' = %s%s%s is not accepted; accepted: %s", call, kind_of(v), v->name, shown,
           unit ? " " : "", unit ? unit : "", accepted);
@@ -464,10 +470,10 @@ static int rejected(Instance* c, const char* call, const fmu_variable* v, fmi2Va
 }
 
 static fmi2Status set_one(Instance* c, const char* call, const char* type, int access, fmi2ValueReference vr,
-                          double x, const char* shown)
+                          double x)
 {
     const fmu_variable* v = lookup(c, call, type, access, vr);
-    if (v == NULL || not_settable(c, call, v) || rejected(c, call, v, vr, x, shown)) return fmi2Error;
+    if (v == NULL || not_settable(c, call, v) || rejected(c, call, v, vr, x)) return fmi2Error;
     double old = c->values[vr];
     c->values[vr] = x;
     c->outputs_valid = 0;
@@ -488,30 +494,23 @@ static fmi2Status set_one(Instance* c, const char* call, const char* type, int a
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     SET_PROLOGUE("Real")
-    for (size_t i = 0; i < nvr; i++) {
-        char shown[40];
-        fmu_repr(value[i], shown, sizeof shown);
-        if (set_one(c, "fmi2SetReal", "Real", FMU_REAL, vr[i], value[i], shown) != fmi2OK) status = fmi2Error;
-    }
+    for (size_t i = 0; i < nvr; i++)
+        if (set_one(c, "fmi2SetReal", "Real", FMU_REAL, vr[i], value[i]) != fmi2OK) status = fmi2Error;
     return status;
 }
 fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
 {
     SET_PROLOGUE("Integer")
-    for (size_t i = 0; i < nvr; i++) {
-        char shown[24];
-        snprintf(shown, sizeof shown, "%d", (int)value[i]);
-        if (set_one(c, "fmi2SetInteger", "Integer", FMU_INTEGER, vr[i], (double)value[i], shown) != fmi2OK)
+    for (size_t i = 0; i < nvr; i++)
+        if (set_one(c, "fmi2SetInteger", "Integer", FMU_INTEGER, vr[i], (double)value[i]) != fmi2OK)
             status = fmi2Error;
-    }
     return status;
 }
 fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
 {
     SET_PROLOGUE("Boolean")
     for (size_t i = 0; i < nvr; i++) {
-        double x = value[i] ? 1.0 : 0.0;
-        if (set_one(c, "fmi2SetBoolean", "Boolean", FMU_BOOLEAN, vr[i], x, x ? "True" : "False") != fmi2OK)
+        if (set_one(c, "fmi2SetBoolean", "Boolean", FMU_BOOLEAN, vr[i], value[i] ? 1.0 : 0.0) != fmi2OK)
             status = fmi2Error;
     }
     return status;
@@ -531,14 +530,20 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 }
 
 /* -- stepping --------------------------------------------------------------------------------------- */
+/* "fmi2DoStep(t = 0.001 s, h = 0.001 s)" as messages name the call (formatted only for a message) */
+static void step_call(char* call, size_t size, double t, double h)
+{
+    char rt[40], rh[40];
+    fmu_repr(t, rt, sizeof rt);
+    fmu_repr(h, rh, sizeof rh);
+    snprintf(call, size, "fmi2DoStep(t = %s s, h = %s s)", rt, rh);
+}
+
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     INSTANCE
     (void)noSetFMUStatePriorToCurrentPoint;
-    char call[128], rt[40], rh[40], why[2 * FMU_MSG], now[40];
-    fmu_repr(t, rt, sizeof rt);
-    fmu_repr(h, rh, sizeof rh);
-    snprintf(call, sizeof call, "fmi2DoStep(t = %s s, h = %s s)", rt, rh);
+    char call[128], why[2 * FMU_MSG], r[40], now[40];
     double time = c->st.time;
     if (c->st.failed) {
         snprintf(why, sizeof why, "refused, the FMU stopped after an error (%s); call fmi2Reset or restore a "
@@ -547,18 +552,24 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
         snprintf(why, sizeof why, "refused in mode '%s'; accepted: after fmi2ExitInitializationMode",
                  MODE_NAMES[c->st.mode]);
     } else if (!(isfinite(h) && h > 0)) {
-        snprintf(why, sizeof why, "communicationStepSize = %s s is not accepted; accepted: a finite number > 0 s", rh);
+        fmu_repr(h, r, sizeof r);
+        snprintf(why, sizeof why, "communicationStepSize = %s s is not accepted; accepted: a finite number > 0 s", r);
     } else if (!(isfinite(t) && fabs(t - time) <= TIME_TOLERANCE * fmax(1.0, fmax(fabs(t), fabs(time))))) {
+        fmu_repr(t, r, sizeof r);
         fmu_repr(time, now, sizeof now);
         snprintf(why, sizeof why, "currentCommunicationPoint = %s s is not accepted; accepted: the FMU's time %s s "
-                 "(the end of the previous step or of a restored state)", rt, now);
+                 "(the end of the previous step or of a restored state)", r, now);
     } else {
         char msg[FMU_MSG] = "";
         c->outputs_valid = 0;
-        if (FMU_MODEL.step(c->core, c->values, t, h, msg) != 0) return fail(c, call, msg);
+        if (FMU_MODEL.step(c->core, c->values, t, h, msg) != 0) {
+            step_call(call, sizeof call, t, h);
+            return fail(c, call, msg);
+        }
         c->st.time = t + h;
         return fmi2OK;
     }
+    step_call(call, sizeof call, t, h);
     return error(c, "%s: %s", call, why);
 }
 
