@@ -196,7 +196,8 @@ def _bad_calls(inst: Instance, model: str) -> list[tuple[str, int, str]]:
         calls.append(("negative tunable", lambda: inst.set_values({tunable: -1.0})))
     if model == "RotatingPipe":
         calls.append(("voltage beyond v_max", lambda: inst.set_values({"v_a[2]": 1e9})))
-        calls.append(("enumeration out of range", lambda: f.setInteger([inst.vr("spinup_profile")], [4])))
+        calls.append(("negative flow input", lambda: inst.set_values({"U_in": -0.5})))
+        calls.append(("enumeration out of range", lambda: f.setInteger([inst.vr("spinup_profile")], [5])))
     if model == "AdaptiveRobustController":
         calls.append(("zero K_D", lambda: inst.set_values({"K_D[2]": 0.0})))
     out = []
@@ -215,11 +216,16 @@ def _bad_calls(inst: Instance, model: str) -> list[tuple[str, int, str]]:
         attempt(label, call)
     f.reset()  # setupExperiment(inf) failed the instance: back to a fresh start
     f.setupExperiment(startTime=0.0)
+    if model == "RotatingPipe":
+        inst.set_values({"flow_profile": 2})
     attempt("enter twice", lambda: (f.enterInitializationMode(), f.enterInitializationMode()))
     f.exitInitializationMode()
     attempt("setup after init", lambda: f.setupExperiment(startTime=0.0))
     if fixed:
         attempt("fixed while stepping", lambda: inst.set_values({fixed: 1.5}))
+    if model == "RotatingPipe":  # refused, not failed: the FMU steps on afterwards
+        attempt("flow would reverse", lambda: (f.setReal([inst.vr("U_dot_in")], [-1e4]), f.doStep(0.0, H)))
+        f.setReal([inst.vr("U_dot_in")], [0.0])
     attempt("zero step", lambda: f.doStep(0.0, 0.0))
     attempt("nan step", lambda: f.doStep(0.0, math.nan))
     attempt("wrong time", lambda: f.doStep(0.5, H))
@@ -247,6 +253,38 @@ def test_bad_calls_give_the_python_fmus_messages(native, python_fmus, model):
         assert status_py == 3, (label, msg_py)
         assert msg_nat == msg_py, label
         assert msg_nat
+
+
+def _driven(fmu: Path) -> np.ndarray:
+    """The plant driven from outside (hub and flow inputs, a tip force, jumps), a tunable change mid-run."""
+    inst = Instance(fmu, "driven")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    inst.set_values({"spinup_profile": 4, "flow_profile": 2, "Omega_in": 0.1, "U_in": 0.3, "F_tip": 0.2})
+    names = ["tip_lateral", "tip_axial", "q2[1]", "q1_dot[2]", "Omega", "Omega_dot", "theta", "hub_torque"]
+    out = [inst.reals(names)]
+    inst.fmu.exitInitializationMode()
+    out.append(inst.reals(names))
+    for k in range(600):
+        t = k * H
+        inst.set_values({"v_a[1]": 50.0 * math.sin(k * 1e-2), "Omega_in": 0.1 + 0.5 * t,
+                         "Omega_dot_in": 0.5 if k % 200 else 0.7, "U_in": 0.3 + 0.2 * math.sin(t),
+                         "U_dot_in": 0.2 * math.cos(t), "F_tip": 0.2 if k < 300 else -0.1})
+        inst.step(H)
+        out.append(inst.reals(names))
+        if k == 400:
+            inst.set_values({"damping_beta": 1e-3})
+            out.append(inst.reals(names))
+    assert not inst.errors()
+    inst.close()
+    return np.array(out)
+
+
+def test_plant_driven_inputs_and_hub_torque_equal_the_python_plant(native, python_fmus):
+    py, nat = _driven(python_fmus["RotatingPipe"]), _driven(native["RotatingPipe"])
+    peak = np.max(np.abs(py), axis=0)
+    assert np.all(peak[[0, 2, 7]] > 0)
+    assert np.all(np.abs(py - nat) <= 1e-12 * np.maximum(peak, 1e-300))
 
 
 @pytest.mark.parametrize("model", ("AdaptiveRobustController", "RotatingPipe"))

@@ -562,9 +562,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     } else {
         char msg[FMU_MSG] = "";
         c->outputs_valid = 0;
-        if (FMU_MODEL.step(c->core, c->values, t, h, msg) != 0) {
+        int rc = FMU_MODEL.step(c->core, c->values, t, h, msg);
+        if (rc != 0) {
             step_call(call, sizeof call, t, h);
-            return fail(c, call, msg);
+            return rc == FMU_REFUSED ? error(c, "%s: %s", call, msg) : fail(c, call, msg);
         }
         c->st.time = t + h;
         return fmi2OK;

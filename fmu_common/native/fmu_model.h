@@ -29,6 +29,7 @@
 #include <stddef.h>
 
 #define FMU_MSG 1024 /* bytes of a message buffer given to the model */
+#define FMU_REFUSED 2 /* step(): the step is refused, the FMU goes on (see below) */
 
 typedef enum { FMU_REAL, FMU_INTEGER, FMU_ENUMERATION, FMU_BOOLEAN, FMU_STRING } fmu_type;
 typedef enum { FMU_PARAMETER, FMU_INPUT, FMU_OUTPUT, FMU_LOCAL } fmu_causality;
@@ -70,7 +71,8 @@ typedef struct {
     /* fmi2ExitInitializationMode: build the core from values[] at start_time. */
     int (*initialize)(void* core, const double* values, double start_time, char* msg);
 
-    /* fmi2DoStep: advance the core from t to t + h, inputs held. */
+    /* fmi2DoStep: advance the core from t to t + h, inputs held. Return FMU_REFUSED instead of 1 to refuse the
+     * step without stopping the FMU (nothing changed; GuardedSlave._refused: e.g. inputs that do not fit h). */
     int (*step)(void* core, const double* values, double t, double h, char* msg);
 
     /* Write every output into values[] for the current inputs and core (direct feedthrough allowed). Called

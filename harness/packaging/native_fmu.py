@@ -39,7 +39,7 @@ from harness.packaging.metadata import AUTHOR, PROJECT_VERSION, BuildError
 
 #: Scalars that stay settable at run time in the native plant (the kernel takes them as runtime scalars
 #: or they only enter the hub profile / the saturation bound); every other plant parameter is compiled in.
-PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "v_max", "damping_beta",
+PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "flow_profile", "v_max", "damping_beta",
                  "piezo_stiffness")  # a kernel data set per value is compiled in (harness/native_plant.py)
 #: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max.
 CONTROLLER_RUNTIME = ("v_max",)
