@@ -339,3 +339,35 @@ def test_pipe_cosim_check_passes(native, model):
     results = run_checks(native[model])
     failed = [(r.id, r.detail) for r in results if r.status == "fail"]
     assert not failed
+
+
+def test_bad_pointers_and_categories_are_errors_not_crashes(native, tmp_path):
+    """NULL arrays with nvr > 0, NULL state pointers, unknown log categories: fmi2Error with a message."""
+    import ctypes
+
+    inst = Instance(native["RotatingPipe"], "pointers").initialize()
+    c = inst.fmu.component
+    lib = inst.fmu.dll  # the raw functions (FMPy's wrappers raise on fmi2Error)
+
+    class Raw:
+        def __getattr__(self, name):
+            fn = getattr(lib, name)
+            fn.restype = ctypes.c_int
+            return lambda *args: fn(*[ctypes.c_void_p(a) if a is c else a for a in args])
+    f = Raw()
+    null = ctypes.POINTER(ctypes.c_uint)()
+    before = len(inst.messages)
+    assert f.fmi2GetReal(c, null, 3, (ctypes.c_double * 3)()) == 3
+    assert f.fmi2SetReal(c, null, 2, None) == 3
+    assert f.fmi2GetFMUstate(c, None) == 3
+    assert f.fmi2SetFMUstate(c, None) == 3
+    assert f.fmi2SerializedFMUstateSize(c, None, None) == 3
+    assert f.fmi2DeSerializeFMUstate(c, None, 10, None) == 3
+    categories = (ctypes.c_char_p * 1)(b"logNoSuchThing")
+    assert f.fmi2SetDebugLogging(c, 1, 1, categories) == 3
+    errors = [m for s, m in inst.messages[before:] if s == 3]
+    assert len(errors) == 7 and "category 'logNoSuchThing' is not accepted" in errors[-1]
+    assert f.fmi2FreeFMUstate(c, None) == 0  # nothing to free
+    inst.step(H)  # still usable
+    assert math.isfinite(inst.get("tip_lateral"))
+    inst.close()
