@@ -371,3 +371,36 @@ def test_bad_pointers_and_categories_are_errors_not_crashes(native, tmp_path):
     inst.step(H)  # still usable
     assert math.isfinite(inst.get("tip_lateral"))
     inst.close()
+
+
+def test_set_builds_a_variant_equal_to_the_python_fmu_with_that_value(python_fmus, tmp_path):
+    from harness.packaging.native_fmu import build_native_fmu
+
+    variant = build_native_fmu("PDController", tmp_path, settings={"piezo_length": 0.3, "v_max": 150.0})
+    md = {v.name: v for v in read_model_description(str(variant)).modelVariables}
+    assert float(md["piezo_length"].start) == 0.3 and float(md["v_max"].start) == 150.0
+    py = _drive(python_fmus["PDController"], piezo_length=0.3, v_max=150.0)
+    nat = _drive(variant)
+    assert np.max(np.abs(py - nat)) <= 1e-12 * np.max(np.abs(py))
+    assert np.max(np.abs(nat)) == 150.0  # saturated at the variant's default v_max
+
+
+def test_cli_messages_without_a_compiler_and_for_set_without_native(tmp_path, capsys):
+    import os
+
+    from harness.cli import main as cli_main
+
+    assert cli_main(["build", "--set", "L=1.2", "--out", str(tmp_path)]) == 2
+    assert "--set applies to the native FMUs" in capsys.readouterr().err
+    old = os.environ.get("CC")
+    os.environ["CC"] = str(tmp_path / "no-such-cc")
+    try:
+        assert cli_main(["build", "--native", "--out", str(tmp_path)]) == 2
+    finally:
+        if old is None:
+            del os.environ["CC"]
+        else:
+            os.environ["CC"] = old
+    err = capsys.readouterr().err
+    assert "no C compiler found" in err and "the Python FMUs in dist/ do not need it" in err
+    assert not (tmp_path / "native").exists()
