@@ -79,6 +79,11 @@ def _rebuild_if_stale(model: str, path: Path) -> None:
         return
     from fmpy import read_model_description
 
+    if "--native" in (read_model_description(str(path)).generationTool or ""):  # a native FMU: never replace it
+        print(f"pipe-cosim run: note: {path} (native) is older than the sources under {root}; rebuild it with "
+              "pipe-cosim build --native if they changed what it computes", file=sys.stderr)
+        return
+
     try:
         md = read_model_description(str(path))
         n_modes = int(next(v.start for v in md.modelVariables if v.name == "n_modes"))
