@@ -392,7 +392,16 @@ def run_native_build(args, required: bool) -> int:
     """The native part of ``pipe-cosim build`` (``required``: --native was given, so no compiler is an error)."""
     from fmpy.validation import validate_fmu
 
+    from fmu_controller.laws import ControlLawError, default_gains
+
     out = Path(args.out) / "native"
+    if {"AdaptiveRobustController", "PDController"} & set(args.model or MODELS):
+        try:  # as the Python build: the gains are tuned per mode count
+            default_gains(args.modes)
+        except ControlLawError as exc:
+            print(f"pipe-cosim build: error: {exc}; the plant and PassiveController build for any n "
+                  f"(--model RotatingPipe --model PassiveController)", file=sys.stderr)
+            return 2
     try:
         settings = parse_settings(args.set)
         find_compiler(args.cc)
