@@ -10,6 +10,9 @@
  * logStatusError) naming the call, the variable, the value and the accepted range. Errors are always
  * logged; fmi2SetDebugLogging switches on the other categories. Memory comes from calloc/free (the
  * importer's allocateMemory is optional since FMI 2.0.1 practice and not needed).
+ *
+ * One file on purpose (about 800 lines): it is the whole FMI 2.0 co-simulation API and nothing else, as the
+ * Reference-FMUs' fmi2Functions.c/cosimulation.c pair.
  */
 #include <math.h>
 #include <stdarg.h>
