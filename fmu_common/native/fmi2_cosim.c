@@ -8,8 +8,8 @@
  * (nothing else can be done without the instance's logger) and for a component that is not one of ours;
  * fmi2Error, never fmi2Fatal, for every refused call, with a log message (status fmi2Error, category
  * logStatusError) naming the call, the variable, the value and the accepted range. Errors are always
- * logged; fmi2SetDebugLogging switches on the other categories. Memory comes from calloc/free (the
- * importer's allocateMemory is optional since FMI 2.0.1 practice and not needed).
+ * logged; fmi2SetDebugLogging switches on the other categories. Memory comes from calloc/free (the model
+ * description declares canNotUseMemoryManagementFunctions = true: the importer's allocateMemory is not used).
  *
  * One file on purpose (about 800 lines): it is the whole FMI 2.0 co-simulation API and nothing else, as the
  * Reference-FMUs' fmi2Functions.c/cosimulation.c pair.
