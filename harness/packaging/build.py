@@ -42,9 +42,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from harness.packaging.compiler import find_compiler
 from harness.packaging.description import MODEL_OPTIONS, documentation_page, extend_model_description
-from harness.packaging.metadata import BUNDLED_TOPS, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
-from harness.packaging.shim import INNER_LIBRARY, compile_status_shim
+from harness.packaging.metadata import BUNDLED_TOPS, PROJECT_VERSION, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
+from harness.packaging.shim import INNER_LIBRARY, StatusShim, compile_status_shim
 
 
 @dataclass(frozen=True)
@@ -93,10 +94,20 @@ def _collect(source_root: Path, packages) -> dict[str, bytes]:
             if (f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data")
                     or (f.suffix in (".c", ".h") and f.parent.name == "kernel")):
                 files[rel.as_posix()] = f.read_bytes()
+    if "fmu_common/__init__.py" in files:  # the FMU reports the version it was built from
+        files["fmu_common/__init__.py"] = freeze_version(files["fmu_common/__init__.py"].decode("utf-8")).encode("utf-8")
     pfmu = _pythonfmu_dir()
     for f in sorted(pfmu.glob("*.py")):  # pythonfmu's Python package, as pythonfmu's builder bundles it
         files[f"pythonfmu/{f.name}"] = f.read_bytes()
     return files
+
+
+def freeze_version(source: str) -> str:
+    """``fmu_common/__init__.py`` with ``VERSION`` as the literal version of this build."""
+    line = "VERSION = _version()\n"
+    if source.count(line) != 1:
+        raise BuildError("fmu_common/__init__.py: expected one line 'VERSION = _version()' to write the version into")
+    return source.replace(line, f"VERSION = {PROJECT_VERSION!r}  # written by pipe-cosim build\n")
 
 
 def rewrite_imports(source: str, package: str, tops=BUNDLED_TOPS) -> str:
@@ -174,7 +185,7 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: Path | None = None, kernel: Path | None = None) -> Path:
+              shim: StatusShim | None = None, kernel: Path | None = None) -> Path:
     """Build one FMU into out_dir/<model>.fmu and return its path (``kernel``: the compiled plant kernel,
     bundled into the plant FMU)."""
     spec = MODELS[model]
@@ -215,7 +226,8 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
         extend_model_description(xml, instance.ports, type(instance).description)
         ET.indent(xml)
         md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
-        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid, shim is not None)
+        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid,
+                                 shim.runtime if shim else None)
 
         binaries = _pythonfmu_dir() / "resources" / "binaries"
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -229,7 +241,7 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
                     z.write(f, "resources/" + f.relative_to(resources).as_posix())
             linux = binaries / "linux64" / INNER_LIBRARY
             if shim is not None:
-                z.write(shim, f"binaries/linux64/{model}.so")
+                z.write(shim.path, f"binaries/linux64/{model}.so")
                 z.write(linux, f"binaries/linux64/{INNER_LIBRARY}")
             elif linux.is_file():
                 z.write(linux, f"binaries/linux64/{model}.so")
@@ -256,12 +268,18 @@ def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, 
 
 
 def compile_kernel(out_dir: Path, compiler: str | None = None) -> Path | None:
-    """The plant kernel compiled into out_dir (fmu_plant/kernel), or None with a note if it cannot be built
-    (the plant FMU then runs the numpy model)."""
+    """The plant kernel compiled into out_dir (fmu_plant/kernel) with the build's compiler (``find_compiler``),
+    or None with a note if it cannot be built (the plant FMU then compiles it where it runs, or runs numpy)."""
     from fmu_plant.kernel import binding
 
+    cc = find_compiler(compiler)
+    if cc is None:
+        print("pipe-cosim build: note: no C compiler: the plant FMU gets no compiled kernel (it compiles the "
+              "bundled kernel sources where it runs if a compiler is there, else runs the numpy model)",
+              file=sys.stderr)
+        return None
     try:
-        return binding.compile_library(out_dir, cc=[compiler] if compiler else None)
+        return binding.compile_library(out_dir, cc=cc)
     except binding.KernelUnavailable as exc:
         print(f"pipe-cosim build: note: the plant FMU gets no compiled kernel (it will run the numpy model): {exc}",
               file=sys.stderr)
@@ -334,7 +352,7 @@ def add_build_arguments(parser) -> None:
     parser.add_argument("--model", action="append", choices=list(MODELS), metavar="NAME",
                         help="build only this FMU (repeatable): " + ", ".join(MODELS))
     parser.add_argument("--cc", default=None, metavar="CC",
-                        help="C compiler for the FMI status shim and the native FMUs (default: $CC, cc)")
+                        help="C compiler for the compiled parts and the native FMUs (default: $CC, else cc or gcc on PATH)")
     parser.add_argument("--native", action="store_true",
                         help="build only the native FMUs (plain C, no Python at run time) into OUT/native/; "
                              "without it they are built after the Python FMUs when a C compiler is found")

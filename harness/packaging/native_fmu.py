@@ -306,7 +306,7 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
     xml.set("author", AUTHOR)
     ET.indent(xml)
     md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
-    doc = documentation_page(model, slave, ports, n_modes, tag, guid, shim=False,
+    doc = documentation_page(model, slave, ports, n_modes, tag, guid, None,
                              native={"fixed": fixed, "runtime": runtime, "sources": [f.name for f in sources]})
 
     out_dir = Path(out_dir)
