@@ -227,6 +227,15 @@ def _bad_calls(inst: Instance, model: str) -> list[tuple[str, int, str]]:
         attempt("flow would reverse", lambda: (f.setReal([inst.vr("U_dot_in")], [-1e4]), f.doStep(0.0, H)))
         f.setReal([inst.vr("U_dot_in")], [0.0])
     attempt("zero step", lambda: f.doStep(0.0, 0.0))
+    attempt("past stopTime", lambda: (f.reset(), f.setupExperiment(startTime=0.0, stopTime=0.5 * H),
+                                      f.enterInitializationMode(), f.exitInitializationMode(), f.doStep(0.0, H)))
+    attempt("stopTime before start", lambda: (f.reset(), f.setupExperiment(startTime=1.0, stopTime=0.5)))
+    f.reset()
+    f.setupExperiment(startTime=0.0)
+    if model == "RotatingPipe":
+        inst.set_values({"flow_profile": 2})
+    f.enterInitializationMode()
+    f.exitInitializationMode()
     attempt("nan step", lambda: f.doStep(0.0, math.nan))
     attempt("wrong time", lambda: f.doStep(0.5, H))
     f.doStep(0.0, H)  # still usable

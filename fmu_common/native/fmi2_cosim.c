@@ -41,6 +41,8 @@ static const char* const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard",
 typedef struct {
     fmu_mode mode;
     double start_time, time;
+    int stop_defined; /* stopTime of fmi2SetupExperiment: no step may end past it (FMI 2.0.4 section 2.1.6) */
+    double stop_time;
     int failed;
     char failed_message[FMU_MSG];
 } Status;
@@ -281,7 +283,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     INSTANCE
-    (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
+    (void)toleranceDefined, (void)tolerance;
     if (refused_in_mode(c, "fmi2SetupExperiment", "after fmi2Instantiate or fmi2Reset, before "
                         "fmi2EnterInitializationMode", FMU_INSTANTIATED))
         return fmi2Error;
@@ -291,7 +293,16 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
         snprintf(why, sizeof why, "startTime = %s is not accepted; accepted: a finite time in s", r);
         return fail(c, "fmi2SetupExperiment", why);
     }
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
+        char why[FMU_MSG], r1[40], r0[40];
+        fmu_repr(stopTime, r1, sizeof r1);
+        fmu_repr(startTime, r0, sizeof r0);
+        snprintf(why, sizeof why, "stopTime = %s s is not accepted; accepted: a finite time >= startTime = %s s", r1, r0);
+        return fail(c, "fmi2SetupExperiment", why);
+    }
     c->st.start_time = c->st.time = startTime;
+    c->st.stop_defined = stopTimeDefined != fmi2False;
+    c->st.stop_time = stopTime;
     c->outputs_valid = 0;
     return fmi2OK;
 }
@@ -562,6 +573,11 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
         fmu_repr(time, now, sizeof now);
         snprintf(why, sizeof why, "currentCommunicationPoint = %s s is not accepted; accepted: the FMU's time %s s "
                  "(the end of the previous step or of a restored state)", r, now);
+    } else if (c->st.stop_defined && t + h > c->st.stop_time + TIME_TOLERANCE * fmax(1.0, fabs(c->st.stop_time))) {
+        fmu_repr(t + h, r, sizeof r);
+        fmu_repr(c->st.stop_time, now, sizeof now);
+        snprintf(why, sizeof why, "the step would end at %s s, past stopTime = %s s of fmi2SetupExperiment; accepted: "
+                 "steps that end at or before stopTime", r, now);
     } else {
         char msg[FMU_MSG] = "";
         c->outputs_valid = 0;
