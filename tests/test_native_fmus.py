@@ -413,3 +413,15 @@ def test_cli_messages_without_a_compiler_and_for_set_without_native(tmp_path, ca
     err = capsys.readouterr().err
     assert "no C compiler found" in err and "the Python FMUs in dist/ do not need it" in err
     assert not (tmp_path / "native").exists()
+
+
+@pytest.mark.parametrize("model", NATIVE_MODELS)
+def test_random_call_sequences_never_crash(native, model):
+    """3000 random FMI calls (bad values, wrong states, corrupted and truncated state bytes) in a child process."""
+    import sys
+
+    script = Path(__file__).with_name("native_fuzz.py")
+    proc = subprocess.run([sys.executable, str(script), str(native[model]), "7", "3000"], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "no other status, no crash" in proc.stdout
