@@ -304,6 +304,9 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
         sv.set("description", p.description)
     xml.set("generationTool", f"pipe-cosim {PROJECT_VERSION} build --native (C, {Path(cc).name})")
     xml.set("author", AUTHOR)
+    files = ET.SubElement(xml.find("CoSimulation"), "SourceFiles")  # tools that compile FMUs (FMPy) find them
+    for f in sources + (["plant_data.c"] if model == "RotatingPipe" else []):
+        ET.SubElement(files, "File", name=Path(f).name)
     ET.indent(xml)
     md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
     doc = documentation_page(model, slave, ports, n_modes, tag, guid, None,
