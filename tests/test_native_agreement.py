@@ -59,3 +59,36 @@ def test_native_plant_and_loop_follow_the_python_pair(native, python_fmus, case)
         volts = max(np.max(np.abs(series[v] - reference[v])) for v in ("v_a[1]", "v_a[2]")) / v_max
         assert tip <= TOLERANCE, f"{label}: tip deviation {tip:.3g} of the peak"
         assert volts <= TOLERANCE, f"{label}: voltage deviation {volts:.3g} of v_max"
+
+
+def test_native_ssp_in_libcosim_follows_the_python_pair_in_the_harness(native, python_fmus, tmp_path):
+    """OSP libcosim (an independent C++ master, in a child process) runs the SSP of the native pair; the harness
+    runs the SSP of the Python pair with libcosim's coupling (jacobi-delayed): the same to 1e-9 of the peak."""
+    import json
+    import subprocess
+    import sys
+
+    from harness.cosim.ssp import load_ssp
+    from harness.packaging.ssp import write_ssp
+    from harness.studies.run import system_scenario
+
+    stop = min(STOP, 2.0)
+    native_ssp = write_ssp(tmp_path / "native", fmu_dir=native["RotatingPipe"].parent)
+    python_ssp = write_ssp(tmp_path / "python", fmu_dir=python_fmus["RotatingPipe"].parent)
+    proc = subprocess.run([sys.executable, "-m", "harness.interop.libcosim_run", str(native_ssp), "--stop", str(stop),
+                           "--every", "10"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    lc = {k: np.array(v) for k, v in json.loads(proc.stdout).items()}
+    ssp = load_ssp(python_ssp)
+    try:
+        result = run_scenario(system_scenario(ssp).with_(stop_time=stop, master="jacobi-delayed"), None, None, None,
+                              progress=False, ssp=ssp)
+    finally:
+        ssp.close()
+    assert result.error is None, result.error
+    ref = result.series
+    assert len(lc["time"]) == len(ref["time"]) - 1
+    for name in ("tip_lateral", "tip_axial"):
+        peak = np.max(np.abs(ref[name]))
+        assert peak > 0
+        assert np.max(np.abs(lc[name] - ref[name][1:])) <= TOLERANCE * peak, name
