@@ -429,4 +429,14 @@ def run_native_build(args, required: bool) -> int:
         for p in problems:
             print(f"    {p}")
             status = 1
+    if {"RotatingPipe", "AdaptiveRobustController"} <= {p.stem for p in paths}:
+        from harness.errors import HarnessError
+        from harness.packaging.ssp import DEFAULT_SCENARIO, write_ssp
+
+        try:
+            ssp = write_ssp(out, fmu_dir=out)
+        except HarnessError as exc:  # the FMUs are built; say what failed
+            print(f"pipe-cosim build: error: writing the native SSP failed: {exc}", file=sys.stderr)
+            return 2
+        print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 of the native pair, seed case {DEFAULT_SCENARIO}")
     return status
