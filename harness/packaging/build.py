@@ -338,6 +338,10 @@ def add_build_arguments(parser) -> None:
     parser.add_argument("--native", action="store_true",
                         help="build only the native FMUs (plain C, no Python at run time) into OUT/native/; "
                              "without it they are built after the Python FMUs when a C compiler is found")
+    parser.add_argument("--fmi3", action="store_true",
+                        help="build only the FMI 3.0 co-simulation FMUs (plain C, arrays, n_modes a structural "
+                             "parameter) into OUT/fmi3/; without it they are built after the native ones when a C "
+                             "compiler is found (with --native: both)")
     parser.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
                         help="with --native: build the native FMUs with this parameter value compiled in "
                              "(geometry, materials, patch) or as the default (repeatable)")

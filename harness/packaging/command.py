@@ -1,22 +1,31 @@
 """``pipe-cosim build``: the Python FMUs into OUT/ (harness/packaging/build.py), then the native FMUs into
-OUT/native/ (harness/packaging/native_fmu.py) when a C compiler is found; ``--native`` builds only the native
-ones (then a missing compiler is an error), ``--set NAME=VALUE`` applies to them."""
+OUT/native/ (harness/packaging/native_fmu.py) and the FMI 3.0 FMUs into OUT/fmi3/ (harness/packaging/fmi3_fmu.py)
+when a C compiler is found; ``--native`` builds only the native ones, ``--fmi3`` only the FMI 3.0 ones (then a
+missing compiler is an error), ``--set NAME=VALUE`` applies to both."""
 from __future__ import annotations
 
 import sys
 
 from harness.packaging.build import run_build
+from harness.packaging.fmi3_fmu import run_fmi3_build
 from harness.packaging.native_fmu import run_native_build
 
 
 def run_build_command(args) -> int:
-    if args.set and not args.native:
+    fmi3 = getattr(args, "fmi3", False)
+    if args.set and not (args.native or fmi3):
         print("pipe-cosim build: error: --set applies to the native FMUs (the Python FMUs take every parameter at "
-              "run time); add --native", file=sys.stderr)
+              "run time); add --native and/or --fmi3", file=sys.stderr)
         return 2
-    if args.native:
-        return run_native_build(args, required=True)
+    if args.native or fmi3:
+        status = run_native_build(args, required=True) if args.native else 0
+        if status == 2 or not fmi3:
+            return status
+        return max(status, run_fmi3_build(args, required=True))
     status = run_build(args)
     if status == 2:
         return status
-    return max(status, run_native_build(args, required=False))
+    status = max(status, run_native_build(args, required=False))
+    if status == 2:
+        return status
+    return max(status, run_fmi3_build(args, required=False))

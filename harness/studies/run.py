@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.cosim.fmi import FMUInstance
+from harness.cosim.fmi import open_fmu
 from harness.cosim.master import ALGORITHMS, MasterAlgorithm
 from harness.cosim.recorder import Recorder
 from harness.cosim.ssp import load_ssp
@@ -109,7 +109,7 @@ def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_
     try:
         components = ssp.components if ssp is not None else [("plant", plant_fmu), ("controller", controller_fmu)]
         for name, path in components:
-            instances.append(FMUInstance(path, name))
+            instances.append(open_fmu(path, name))
         plant = next(inst for inst in instances if inst.name == (ssp.plant if ssp is not None else "plant"))
         by_name = {inst.name: inst for inst in instances}
         driven: dict[str, dict] = {}
@@ -229,9 +229,9 @@ def run_command(args) -> int:
         if args.jobs < 1:
             raise ScenarioError(f"--jobs {args.jobs} is not accepted; accepted: an integer >= 1")
         if getattr(args, "system", None) is not None:
-            if args.names or args.controller:
+            if args.names or args.controller or getattr(args, "plant", None):
                 raise ScenarioError("--system FILE.ssp runs the system of the SSP file; it takes no scenario "
-                                    "names and no --controller")
+                                    "names, no --plant and no --controller")
             ssp = load_ssp(args.system)
             scenarios = {ssp.path.stem: system_scenario(ssp)}
         order = plan_runs(scenarios, args.names)
@@ -300,8 +300,10 @@ def check_run_options(args) -> list[tuple[str, str]]:
 
 
 def with_run_options(s: Scenario, args, controller: bool = True) -> Scenario:
-    """The scenario with --controller (if ``controller``), --master, --step and --stop applied."""
+    """The scenario with --plant, --controller (if ``controller``), --master, --step and --stop applied."""
     changes = {}
+    if getattr(args, "plant", None):
+        changes["plant"] = args.plant
     if args.controller and controller:
         changes["controller"] = args.controller
     if args.master:
@@ -401,6 +403,9 @@ def add_run_arguments(parser) -> None:
                         help="scenarios file (default: the shipped harness/data/scenarios.json)")
     parser.add_argument("--controller", default=None, metavar="NAME|PATH.fmu",
                         help="controller FMU for the named scenarios: a model name in the FMU folder or a .fmu path")
+    parser.add_argument("--plant", default=None, metavar="NAME|PATH.fmu",
+                        help="plant FMU for every run (twins included): a model name in the FMU folder or a .fmu "
+                             "path, FMI 2.0 or 3.0 (e.g. dist/fmi3/RotatingPipe.fmu)")
     parser.add_argument("--master", default=None, metavar="ALGORITHM",
                         help="master algorithm: jacobi, gauss-seidel or jacobi-delayed (libcosim's fixed-step "
                              "coupling; default: the scenario's, jacobi)")
