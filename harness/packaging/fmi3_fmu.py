@@ -376,7 +376,7 @@ def build_fmi3_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None 
     md = model_description(model, f"{type(slave).description} (FMI 3.0, native C build)", variables, ports, guid,
                            slave, Path(cc).name)
     runtime = [p.name for p in ports if p.causality == "parameter" and p.name not in fixed]
-    win_cc = win64_compiler or shutil.which("x86_64-w64-mingw32-gcc")
+    win_cc = shutil.which("x86_64-w64-mingw32-gcc") if win64_compiler is None else win64_compiler  # "": none
     binaries = [f"{PLATFORMS['linux64'][0]}/{model}.so"] + ([f"{PLATFORMS['win64'][0]}/{model}.dll"] if win_cc else [])
     doc = documentation_page(model, slave, ports, n_modes, tag, guid, shim=False,
                              native={"fixed": fixed, "runtime": runtime, "sources": [f.name for f in sources]})
@@ -421,7 +421,9 @@ def build_fmi3_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None 
 
 
 def build_fmi3_fmus(out_dir="dist/fmi3", n_modes: int = 3, models=None, settings: dict | None = None,
-                    compiler: str | None = None) -> list[Path]:
+                    compiler: str | None = None, win64: bool = True) -> list[Path]:
+    """The FMI 3.0 FMUs (default: all four) into out_dir (``win64``: also the x86_64-windows binary where
+    mingw-w64 is found)."""
     from harness.packaging.native_fmu import python_slave
 
     names = list(models or MODELS)
@@ -429,7 +431,7 @@ def build_fmi3_fmus(out_dir="dist/fmi3", n_modes: int = 3, models=None, settings
     built = []
     for model in names:
         mine = {k: v for k, v in settings.items() if k in python_slave(model, n_modes).port}
-        built.append(build_fmi3_fmu(model, out_dir, n_modes, mine, compiler))
+        built.append(build_fmi3_fmu(model, out_dir, n_modes, mine, compiler, win64_compiler=None if win64 else ""))
     return built
 
 

@@ -1,0 +1,226 @@
+"""The FMI 3.0 co-simulation FMUs (dist/fmi3, harness/packaging/fmi3_fmu.py over fmu_common/native/fmi3_cosim.c).
+
+- Packaging: FMPy's FMI 3.0 schema validation and rules pass; arrays with <Dimension> referencing the structural
+  parameter n_modes; every FMI 2.0 variable of the native FMU is there under the same name (an array element as
+  q1[k] of the array q1) with the same causality, unit and start.
+- Behaviour through the harness's FMU3Instance (FMPy's FMU3Slave): errors naming the variable, the structural
+  parameter, the state machine, FMU state get/set/serialize reproducing a run bit for bit.
+- Agreement: a seed case with the FMI 3.0 pair and with mixed pairs equals the native FMI 2.0 pair to 1e-12 of the
+  peak (2 s here; ``PIPECOSIM_FMI3_AGREEMENT_STOP=20`` for the full 20 s, result in docs/interop.md).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import zipfile
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+from native_support import native_fmus
+
+from harness.cosim.fmi import open_fmu
+from harness.cosim.fmi3 import FMU3Instance
+from harness.errors import FMUCallError
+from harness.packaging.fmi3_fmu import build_fmi3_fmus, validate_fmi3
+from harness.studies.run import run_scenario
+from harness.studies.scenarios import load
+
+MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
+STOP = float(os.environ.get("PIPECOSIM_FMI3_AGREEMENT_STOP", "2.0"))
+_BUILT: dict = {}
+
+
+@pytest.fixture(scope="module")
+def fmi3(tmp_path_factory):
+    if "fmi3" not in _BUILT:
+        out = tmp_path_factory.mktemp("fmi3")
+        _BUILT["fmi3"] = {p.stem: p for p in build_fmi3_fmus(out, 3, win64=False)}
+    return _BUILT["fmi3"]
+
+
+@pytest.fixture(scope="module")
+def native(tmp_path_factory):
+    return native_fmus(tmp_path_factory)
+
+
+def _md(path):
+    return ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+
+
+# -- packaging ----------------------------------------------------------------------------------------------
+def test_fmpy_validates_every_fmi3_fmu_and_the_binary_needs_no_python(fmi3):
+    for model in MODELS:
+        assert validate_fmi3(fmi3[model]) == [], model
+        names = zipfile.ZipFile(fmi3[model]).namelist()
+        assert f"binaries/x86_64-linux/{model}.so" in names and "documentation/index.html" in names
+        root = _md(fmi3[model])
+        assert root.get("fmiVersion") == "3.0" and root.find("CoSimulation") is not None
+    with zipfile.ZipFile(fmi3["RotatingPipe"]) as z, z.open("binaries/x86_64-linux/RotatingPipe.so") as f:
+        so = f.read()
+    assert b"libpython" not in so
+
+
+def test_arrays_have_dimensions_and_n_modes_is_a_fixed_structural_parameter(fmi3):
+    for model in ("RotatingPipe", "AdaptiveRobustController"):
+        root = _md(fmi3[model])
+        by_name = {v.get("name"): v for v in root.find("ModelVariables")}
+        n = by_name["n_modes"]
+        assert (n.tag, n.get("causality"), n.get("variability"), n.get("start"), n.get("min"), n.get("max")) == \
+            ("UInt64", "structuralParameter", "fixed", "3", "3", "3")
+        for name in ("q1", "q2", "q1_dot", "q2_dot"):
+            dim = by_name[name].find("Dimension")
+            assert dim.get("valueReference") == n.get("valueReference"), (model, name)
+        assert by_name["v_a"].tag == "Float64" and by_name["v_a"].get("unit") == "V"
+        assert by_name["time"].get("causality") == "independent"
+
+
+def test_same_names_units_and_defaults_as_the_native_fmi2_fmus(fmi3, native):
+    from fmpy import read_model_description
+
+    for model in MODELS:
+        inst = FMU3Instance(fmi3[model], "x")
+        try:
+            md2 = read_model_description(str(native[model]))
+            for v in md2.modelVariables:
+                if v.name in ("n_modes", "n_channels"):
+                    continue
+                w = inst.variables[v.name]
+                assert (w.causality, w.variability, w.unit or None) == (v.causality, v.variability, v.unit or None), v.name
+                assert w.type == v.type, v.name
+                if v.start is not None and v.type == "Real":
+                    assert w.start == float(v.start), v.name
+                elif v.start is not None and v.type in ("Integer", "Enumeration"):
+                    assert w.start == int(v.start), v.name
+            assert set(inst.variables) == {v.name for v in md2.modelVariables} | ({"n_modes"} if model != "RotatingPipe"
+                                                                                   else set())
+        finally:
+            inst.close()
+
+
+# -- behaviour ------------------------------------------------------------------------------------------------
+def _initialised(path, name="p", values=None):
+    inst = open_fmu(path, name)
+    assert isinstance(inst, FMU3Instance)
+    inst.setup_experiment(0.0)
+    inst.enter_initialization_mode()
+    if values:
+        inst.set_values(values)
+    inst.exit_initialization_mode()
+    return inst
+
+
+def test_bad_values_name_the_variable_element_and_leave_the_old_value(fmi3):
+    inst = _initialised(fmi3["RotatingPipe"])
+    try:
+        with pytest.raises(FMUCallError) as err:
+            inst.set_values({"v_a[2]": 1e9})
+        text = str(err.value)
+        assert "fmi3SetFloat64: input 'v_a[2]' = 1000000000.0 V is not accepted" in text and "v_max" in text
+        assert inst.get_value("v_a") == [0.0, 0.0]
+        inst.set_values({"v_a": [1.0, -2.0]})  # the array by its own name
+        assert inst.get_value("v_a[2]") == -2.0
+        with pytest.raises(FMUCallError, match="parameter 'L' is fixed"):
+            inst.set_values({"L": 1.0})
+        with pytest.raises(FMUCallError, match="structural parameter 'n_modes' cannot be set in mode 'StepMode'"):
+            inst.set_values({"n_modes": 3})
+        with pytest.raises(FMUCallError, match=r"nValues = 1 is not accepted; accepted: 3"):
+            inst.call("fmi3GetFloat64", (ctypes.c_uint * 1)(inst.arrays["q1"].value_reference), 1,
+                      (ctypes.c_double * 1)(), 1)
+        with pytest.raises(FMUCallError, match=r"communicationStepSize = -0.001 s is not accepted"):
+            inst.do_step(0.0, -1e-3)
+    finally:
+        inst.close()
+
+
+def test_structural_parameter_accepts_only_the_built_value_in_configuration_mode(fmi3):
+    inst = FMU3Instance(fmi3["AdaptiveRobustController"], "c")
+    try:
+        inst.call("fmi3EnterConfigurationMode")
+        inst.set_values({"n_modes": 3})
+        with pytest.raises(FMUCallError, match=r"structural parameter 'n_modes' = 4 is not accepted; accepted: 3 "
+                                               r"only"):
+            inst.set_values({"n_modes": 4})
+        with pytest.raises(FMUCallError, match="cannot be set in ConfigurationMode"):
+            inst.set_values({"v_max": 100.0})
+        inst.call("fmi3ExitConfigurationMode")
+        assert inst.get_value("n_modes") == 3
+        with pytest.raises(FMUCallError, match="fmi3DoStep.*refused in mode 'Instantiated'"):
+            inst.do_step(0.0, 1e-3)
+    finally:
+        inst.close()
+
+
+def test_fmu_state_get_set_and_serialize_reproduce_the_run(fmi3):
+    inst = _initialised(fmi3["RotatingPipe"], values={"omega": 2.0, "t_spinup": 0.5})
+    other = _initialised(fmi3["RotatingPipe"], "q")
+    try:
+        t, h = 0.0, 1e-3
+        for _ in range(50):
+            inst.do_step(t, h)
+            t += h
+        state = ctypes.c_void_p()
+        inst.call("fmi3GetFMUState", ctypes.byref(state))
+        size = ctypes.c_size_t()
+        inst.call("fmi3SerializedFMUStateSize", state, ctypes.byref(size))
+        data = (ctypes.c_uint8 * size.value)()
+        inst.call("fmi3SerializeFMUState", state, data, size)
+        for _ in range(50):
+            inst.do_step(t + _ * h, h)
+        after = inst.get_value("q2") + [inst.get_value("tip_lateral")]
+        inst.call("fmi3SetFMUState", state)
+        for k in range(50):
+            inst.do_step(t + k * h, h)
+        assert inst.get_value("q2") + [inst.get_value("tip_lateral")] == after
+        inst.call("fmi3FreeFMUState", ctypes.byref(state))
+        restored = ctypes.c_void_p()
+        other.call("fmi3DeserializeFMUState", data, size, ctypes.byref(restored))
+        other.call("fmi3SetFMUState", restored)
+        for k in range(50):
+            other.do_step(t + k * h, h)
+        assert other.get_value("q2") + [other.get_value("tip_lateral")] == after
+        assert abs(after[-1]) > 0
+        data[0] ^= 1
+        with pytest.raises(FMUCallError, match="not a state serialized by this FMU"):
+            other.call("fmi3DeserializeFMUState", data, size, ctypes.byref(restored))
+    finally:
+        inst.close()
+        other.close()
+
+
+def test_binary_loads_in_a_c_process_without_python(fmi3, tmp_path):
+    """dlopen the .so and call fmi3GetVersion from a plain C program in an environment without Python."""
+    from native_support import clean_env
+
+    with zipfile.ZipFile(fmi3["PassiveController"]) as z:
+        so = tmp_path / "PassiveController.so"
+        so.write_bytes(z.read("binaries/x86_64-linux/PassiveController.so"))
+    src = tmp_path / "v.c"
+    src.write_text('#include <dlfcn.h>\n#include <stdio.h>\nint main(int c, char** v) { void* h = dlopen(v[1], '
+                   'RTLD_NOW | RTLD_LOCAL); if (!h) { puts(dlerror()); return 1; } const char* (*f)(void) = '
+                   '(const char* (*)(void))dlsym(h, "fmi3GetVersion"); puts(f()); return 0; }\n')
+    subprocess.run(["cc", str(src), "-o", str(tmp_path / "v"), "-ldl"], check=True)
+    out = subprocess.run([str(tmp_path / "v"), str(so)], capture_output=True, text=True, env=clean_env())
+    assert out.returncode == 0 and out.stdout.strip() == "3.0", out.stdout
+
+
+# -- agreement ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("case", ["appendix-w1-u0.5-ar", "full-w2-u1-ar"])
+def test_fmi3_pair_and_mixed_pairs_equal_the_native_fmi2_pair(fmi3, native, case):
+    scenario = load()[case].with_(stop_time=STOP)
+    ctl = scenario.controller
+    runs = {}
+    for label, plant, controller in (("2.0", native, native), ("3.0", fmi3, fmi3), ("3.0 plant", fmi3, native),
+                                     ("3.0 controller", native, fmi3)):
+        result = run_scenario(scenario, plant["RotatingPipe"], controller[ctl], None, progress=False)
+        assert result.error is None, (label, result.error)
+        runs[label] = result.series
+    ref = runs["2.0"]
+    peak = np.max(np.abs(ref["tip_lateral"]))
+    assert peak > 1e-4
+    for label, series in runs.items():
+        assert set(series) == set(ref), label  # the recorder sees the same flat names
+        dev = np.max(np.abs(series["tip_lateral"] - ref["tip_lateral"])) / peak
+        volts = max(np.max(np.abs(series[v] - ref[v])) for v in ("v_a[1]", "v_a[2]"))
+        assert dev <= 1e-12 and volts <= 1e-12 * 200.0, (label, dev, volts)
