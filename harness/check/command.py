@@ -29,6 +29,10 @@ def add_check_arguments(parser) -> None:
                              "(inputs are held); repeatable")
     parser.add_argument("--only", action="append", choices=CHECK_IDS, metavar="CHECK",
                         help="run only this check (repeatable): " + ", ".join(CHECK_IDS))
+    parser.add_argument("--strict", action="store_true",
+                        help="fail the warnings too: the FMU's answers to calls FMI 2.0.4 forbids the importer "
+                             "(expected: fmi2Error), fmi2Warning from permitted calls, non-finite outputs, the "
+                             "variable-step yardstick")
 
 
 def run_check_command(args) -> int:
@@ -50,7 +54,8 @@ def run_check_command(args) -> int:
             print(f"pipe-cosim check: error: {p}", file=sys.stderr)
         return 2
     only = tuple(c for c in CHECK_IDS if c in (args.only or CHECK_IDS))
-    totals = {"pass": 0, "fail": 0, "n/a": 0}
+    strict = bool(getattr(args, "strict", False))
+    totals = {"pass": 0, "fail": 0, "warn": 0, "n/a": 0}
     for path in paths:
         from fmpy import read_model_description
 
@@ -59,21 +64,30 @@ def run_check_command(args) -> int:
               f"{md.generationTool or 'an unnamed tool'})", flush=True)
         wall = time.perf_counter()
         results = run_checks(path, args.steps, args.step, args.rtol, args.timeout, only, settings[path])
-        counts = {"pass": 0, "fail": 0, "n/a": 0}
+        counts = {"pass": 0, "fail": 0, "warn": 0, "n/a": 0}
         for r in results:
             counts[r.status] += 1
             head, *rest = r.detail.splitlines() or [""]
             if r.status == "n/a":
                 print(f"  n/a   {LABELS[r.id]} ({head})")
             else:
-                print(f"  {'PASS' if r.status == 'pass' else 'FAIL'}  {LABELS[r.id]}: {head}")
-            for line in rest:
+                mark = {"pass": "PASS", "fail": "FAIL", "warn": "FAIL" if strict else "WARN"}[r.status]
+                print(f"  {mark}  {LABELS[r.id]}: {head}")
+            for line in rest + (["(a warning; --strict fails it)"] if strict and r.status == "warn" else []):
                 print(f"          {line}")
-        print(f"  {path.name}: {counts['pass']} passed, {counts['fail']} failed, {counts['n/a']} n/a "
-              f"({time.perf_counter() - wall:.1f} s)", flush=True)
+        print(f"  {path.name}: {_counts_text(counts, strict)} ({time.perf_counter() - wall:.1f} s)", flush=True)
         for k in totals:
             totals[k] += counts[k]
-    print(f"pipe-cosim check: {len(paths)} FMU(s): {totals['pass']} passed, {totals['fail']} failed, "
-          f"{totals['n/a']} n/a")
-    return 1 if totals["fail"] else 0
+    failed = totals["fail"] + (totals["warn"] if strict else 0)
+    print(f"pipe-cosim check: {len(paths)} FMU(s): {_counts_text(totals, strict)}; exit status {1 if failed else 0}"
+          + (" (warnings do not fail without --strict)" if totals["warn"] and not strict and not failed else ""))
+    return 1 if failed else 0
+
+
+def _counts_text(counts: dict, strict: bool) -> str:
+    warnings = f"{counts['warn']} warning" + ("" if counts["warn"] == 1 else "s")
+    if strict:
+        return (f"{counts['pass']} passed, {counts['fail'] + counts['warn']} failed ({warnings}, failed by --strict), "
+                f"{counts['n/a']} n/a")
+    return f"{counts['pass']} passed, {counts['fail']} failed, {warnings}, {counts['n/a']} n/a"
 

@@ -1,6 +1,8 @@
 """The child side of ``pipe-cosim check``: ``Exerciser`` runs the checks on one FMU through
-``harness.cosim.fmi.FMUInstance`` and reports one JSON line per event (``python -m harness.check.exerciser --child``).
-One cohesive thing: the checks themselves, one method each.
+``harness.cosim.fmi.FMUInstance`` and reports one JSON line per event (``python -m harness.check.exerciser --child``):
+``start`` when a check begins, ``forbidden`` just before it makes a call that FMI 2.0.4 forbids the importer (so
+that the parent grades a crash from there on as the answer to that call), ``result`` with pass, fail, warn or n/a.
+One cohesive thing: the checks themselves, one method each (module over 500 lines for that reason).
 """
 from __future__ import annotations
 
@@ -11,8 +13,25 @@ import math
 import sys
 from pathlib import Path
 
-from harness.check.catalog import VARIABLE_PATTERN, CheckFailed, NotApplicable, Run, count_text, status_name
+from harness.check.catalog import (BY_ID, FORBIDDEN, VARIABLE_PATTERN, CheckFailed, CheckWarning, NotApplicable, Run,
+                                   count_text, grade, status_name)
+from harness.cosim.fmi import _RAW, FMUInstance, fmi2ValueReference, read_variables
 from harness.errors import FMUCallError, HarnessError
+
+
+class CheckedInstance(FMUInstance):
+    """An ``FMUInstance`` that lets fmi2Warning through (FMI 2.0.4 section 2.1.3: the computation can continue)
+    and records it in ``warnings`` as (function, log messages); every other status above fmi2OK still raises."""
+
+    def __init__(self, path, name: str, warnings: list):
+        self.warnings = warnings
+        super().__init__(path, name)
+
+    def _failed(self, function: str, status: int):
+        if status == 1:
+            self.warnings.append((function, self.take_messages()))
+            return
+        super()._failed(function, status)
 
 
 class Exerciser:
@@ -20,8 +39,6 @@ class Exerciser:
 
     def __init__(self, path: Path, steps: int, step: float | None, rtol: float, settings: dict | None = None):
         from fmpy import read_model_description
-
-        from harness.cosim.fmi import read_variables
 
         self.path = Path(path)
         self.md = read_model_description(str(self.path))
@@ -53,13 +70,25 @@ class Exerciser:
         self.runs: list[Run] = []  # every recorded run (for the finite check)
         self.cache: dict = {}
         self._count = 0
+        self.on_forbidden = lambda: None  # called just before a call FMI 2.0.4 forbids the importer
+        self.begin("sequence")
+
+    def begin(self, check_id: str) -> None:
+        """Start ``check_id``: no forbidden call made yet, no fmi2Warning recorded yet."""
+        self.check_id = check_id
+        self.forbidden_made = False
+        self.warnings: list = []  # (function, messages) of permitted calls that returned fmi2Warning
+
+    def warning_text(self) -> str:
+        function, messages = self.warnings[0]
+        first = f" ({messages[0]})" if messages else ""
+        return (f"{count_text(self.warnings, 'permitted call')} returned fmi2Warning (FMI 2.0.4 section 2.1.3: "
+                f"things are not quite right, but the computation can continue), the first {function}{first}")
 
     # -- instances ------------------------------------------------------------------------------------
     def new(self):
-        from harness.cosim.fmi import FMUInstance
-
         self._count += 1
-        return FMUInstance(self.path, f"check{self._count}")
+        return CheckedInstance(self.path, f"check{self._count}", self.warnings)
 
     @staticmethod
     def free(inst) -> None:
@@ -162,7 +191,8 @@ class Exerciser:
         self.terminate(inst)
         self.free(inst)
         return (f"instantiate, setup, initialization, {self.n} steps of {self.h!r} s, reset, again, terminate, "
-                f"reset, again, terminate, free: every call fmi2OK ({count_text(self.parameters, 'parameter')} and "
+                f"reset, again, terminate, free: every call fmi2OK{' or fmi2Warning' if self.warnings else ''} "
+                f"({count_text(self.parameters, 'parameter')} and "
                 f"{count_text(self.inputs, 'input')} set to their start values"
                 + (f" or, {len(self.settings)} of them, to the --set values" if self.settings else "")
                 + f", {len(run1.reals[0]) + len(run1.others[0])} outputs read at every point)")
@@ -200,17 +230,22 @@ class Exerciser:
         prepare(inst)
         if len(args) == 1 and callable(args[0]):
             args = args[0](inst)
+        before = len(self.warnings)
+        self.forbidden_made = True
+        self.on_forbidden()
         try:
-            inst.call(call, *args)
-            status = 0
+            status = inst.call(call, *args)
         except FMUCallError as exc:
             status = exc.status
+        del self.warnings[before:]  # an fmi2Warning of the wrong call itself is this check's finding
+        expected = "expected fmi2Error" if BY_ID[self.check_id].kind != FORBIDDEN else \
+            "fmi2Error expected (FMI 2.0.4 forbids the importer this call and does not prescribe the answer)"
         if status == 4:  # after fmi2Fatal no function may be called on any instance: leave it
-            raise CheckFailed(f"{call} returned fmi2Fatal; expected fmi2Error (a wrong call, not a broken FMU: "
+            raise CheckFailed(f"{call} returned fmi2Fatal; {expected} (a wrong call, not a broken FMU: "
                               "after fmi2Fatal the instance cannot even be reset)")
         if status != 3:
             self.free(inst)
-            raise CheckFailed(f"{call} returned {status_name(status)}; expected fmi2Error")
+            raise CheckFailed(f"{call} returned {status_name(status)}; {expected}")
         inst.take_messages()
         try:
             self.reset(inst)
@@ -224,6 +259,10 @@ class Exerciser:
 
     def _setup(self, inst):
         inst.setup_experiment(self.t0)
+
+    def _stepping(self, inst):
+        self.start(inst)
+        self.steps(inst, [0, 1])
 
     def _initializing(self, inst):
         inst.setup_experiment(self.t0)
@@ -247,17 +286,11 @@ class Exerciser:
     def _wrong_set(self, name: str, value_of, what: str):
         """fmi2Set* of ``name`` while stepping, to ``value_of(inst)``: must be refused."""
         v = self.variables[name]
-        from harness.cosim.fmi import _RAW, fmi2ValueReference
-
         ctype, _, setter = _RAW[v.type]
-
-        def stepping(inst):
-            self.start(inst)
-            self.steps(inst, [0, 1])
 
         def arguments(inst):
             return (fmi2ValueReference * 1)(v.value_reference), 1, (ctype * 1)(value_of(inst))
-        return self._wrong(stepping, setter, arguments, what=what)
+        return self._wrong(self._stepping, setter, arguments, what=what)
 
     def check_wrong_fixed_parameter(self):
         fixed = [n for n in self.parameters if self.variables[n].variability == "fixed"
@@ -278,13 +311,33 @@ class Exerciser:
 
     def check_wrong_dostep_terminated(self):
         def terminated(inst):
-            self.start(inst)
-            self.steps(inst, [0, 1])
+            self._stepping(inst)
             self.terminate(inst)
         return self._wrong(terminated, "fmi2DoStep", self.t0 + self.h, self.h, 1)
 
     def check_wrong_negative_step(self):
         return self._wrong(self.start, "fmi2DoStep", self.t0, -self.h, 1)
+
+    def check_wrong_value_reference(self):
+        """fmi2GetReal and fmi2SetReal of a value reference no variable has, and fmi2SetReal of a Real constant
+        if there is one, each while stepping in a fresh instance: fmi2Error (FMI 2.0.4 section 2.1.2)."""
+        used = {v.value_reference for v in self.variables.values()}
+        top = max(used, default=-1)
+        wrong = top + 1 if top < 2 ** 32 - 1 else next(k for k in range(2 ** 32) if k not in used)
+        real = ctypes.c_double
+        calls = [f"fmi2GetReal and fmi2SetReal of valueReference {wrong} (no variable has it)"]
+        self._wrong(self._stepping, "fmi2GetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)()),
+                    what=f"valueReference {wrong} (no variable has it) read: ")
+        self._wrong(self._stepping, "fmi2SetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)(0.0)),
+                    what=f"valueReference {wrong} (no variable has it) set: ")
+        constants = [x for x in self.variables.values() if x.variability == "constant" and x.type == "Real"
+                     and x.start is not None]
+        if constants:
+            c = constants[0]
+            self._wrong_set(c.name, lambda inst: float(c.start), f"the constant {c.name} set to its start value: ")
+            calls.append(f"fmi2SetReal of the constant {c.name}")
+        return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
+                "afterwards")
 
     def _needs(self, *flags):
         missing = [f for f in flags if not self.caps[f]]
@@ -386,7 +439,8 @@ class Exerciser:
         run = runs[0]
         bad = [t for t, r in zip(run.times, run.reals) if not np.all(np.isfinite(r))]
         if bad:
-            raise CheckFailed(f"non-finite outputs with variable steps, first at t = {bad[0]!r} s")
+            raise CheckWarning(f"non-finite outputs with variable steps, first at t = {bad[0]!r} s (not required by "
+                               "FMI 2.0.4, as in the finite-outputs check)")
         sizes = np.diff(cs)
         head = f"{len(cs) - 1} steps of {sizes.min():g} h to {sizes.max():g} h to t = {self.t0 + cs[-1] * self.h!r} s"
         if not self.real_outputs:
@@ -411,8 +465,8 @@ class Exerciser:
                 + (f" ({name} at t = {where!r} s)" if name else "")
                 + f"; accepted: <= {limit:.2g} (uniform runs at 2 h and h/4 deviate by up to {spread:.2g}, "
                 f"+ --rtol {self.rtol:g})")
-        if worst > limit:
-            raise CheckFailed(text)
+        if worst > limit:  # the bound is the checker's yardstick; FMI 2.0.4 sets no accuracy
+            raise CheckWarning(text + "; the bound is the checker's, not FMI 2.0.4's")
         return text
 
     def check_finite(self) -> str:
@@ -452,17 +506,23 @@ def child_main(argv) -> int:
         ex = Exerciser(Path(a.child), a.steps, a.step, a.rtol, json.loads(a.settings))
         for cid in a.only.split(","):
             emit(id=cid, event="start")
+            ex.begin(cid)
+            ex.on_forbidden = lambda: emit(id=ex.check_id, event="forbidden")
             try:
-                detail = getattr(ex, "check_" + cid.replace("-", "_"))()
-                emit(id=cid, event="result", status="pass", detail=detail)
+                status, detail = "pass", getattr(ex, "check_" + cid.replace("-", "_"))()
+                if ex.warnings:
+                    status, detail = "warn", f"{detail}; but {ex.warning_text()}"
             except NotApplicable as exc:
-                emit(id=cid, event="result", status="n/a", detail=str(exc))
+                status, detail = "n/a", str(exc)
+            except CheckWarning as exc:
+                status, detail = "warn", str(exc)
             except CheckFailed as exc:
-                emit(id=cid, event="result", status="fail", detail=str(exc))
+                status, detail = grade(cid, "finding", ex.forbidden_made), str(exc)
             except HarnessError as exc:
-                emit(id=cid, event="result", status="fail", detail=str(exc))
-            except Exception as exc:  # an FMPy/ctypes failure: still a failed check of this FMU
-                emit(id=cid, event="result", status="fail", detail=f"{type(exc).__name__}: {exc}")
+                status, detail = grade(cid, "error", ex.forbidden_made), str(exc)
+            except Exception as exc:  # an FMPy/ctypes failure: still a finding about this FMU
+                status, detail = grade(cid, "error", ex.forbidden_made), f"{type(exc).__name__}: {exc}"
+            emit(id=cid, event="result", status=status, detail=detail)
     return 0
 
 

@@ -1,5 +1,7 @@
 """The parent side of ``pipe-cosim check``: child processes per FMU, a crashed or hung child costs the
-check it was running, and a new child takes the checks still to do.
+check it was running, and a new child takes the checks still to do. A crash or hang is graded like any other
+finding of that check (``catalog.grade``): a failure, except after a call FMI 2.0.4 forbids the importer, whose
+answer the standard leaves open (a warning).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from harness.check.catalog import CHECK_IDS, DEFAULT_RTOL, DEFAULT_STEPS, DEFAULT_TIMEOUT
+from harness.check.catalog import CHECK_IDS, DEFAULT_RTOL, DEFAULT_STEPS, DEFAULT_TIMEOUT, grade
 from harness.errors import HarnessError
 
 
@@ -21,7 +23,7 @@ from harness.errors import HarnessError
 @dataclass
 class Result:
     id: str
-    status: str  # pass, fail, n/a
+    status: str  # pass, fail, warn, n/a
     detail: str
 
 
@@ -81,7 +83,7 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
                     proc.kill()
                     returncode = proc.wait()
                     timed_out = True
-            running = None
+            running, forbidden_made = None, False
             if results.is_file():
                 for line in results.read_text(encoding="utf-8").splitlines():
                     try:
@@ -89,10 +91,12 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
                     except ValueError:  # the child died while writing this line
                         continue
                     if event["event"] == "start":
-                        running = event["id"]
+                        running, forbidden_made = event["id"], False
+                    elif event["event"] == "forbidden":
+                        forbidden_made = True
                     else:
                         done[event["id"]] = Result(event["id"], event["status"], event["detail"])
-                        running = None
+                        running, forbidden_made = None, False
             todo = [c for c in todo if c not in done]
             if returncode == 0 and not timed_out and not todo:
                 break
@@ -110,7 +114,9 @@ def run_checks(path: Path, steps: int = DEFAULT_STEPS, step: float | None = None
                     exit_result = Result("exit", "fail", f"{why} after the checks (at unload or exit)"
                                          + (f"\n{tail}" if tail else ""))
                     break
-            done[running] = Result(running, "fail", f"{why} during this check" + (f"\n{tail}" if tail else ""))
+            status = grade(running, "error", forbidden_made)
+            after = " after the call forbidden to the importer" if status == "warn" else ""
+            done[running] = Result(running, status, f"{why} during this check{after}" + (f"\n{tail}" if tail else ""))
             todo = [c for c in todo if c not in done]
     return [done[c] for c in only] + [exit_result]
 
