@@ -224,3 +224,17 @@ def test_fmi3_pair_and_mixed_pairs_equal_the_native_fmi2_pair(fmi3, native, case
         dev = np.max(np.abs(series["tip_lateral"] - ref["tip_lateral"])) / peak
         volts = max(np.max(np.abs(series[v] - ref[v])) for v in ("v_a[1]", "v_a[2]"))
         assert dev <= 1e-12 and volts <= 1e-12 * 200.0, (label, dev, volts)
+
+
+# -- pipe-cosim check ------------------------------------------------------------------------------------------
+def test_pipe_cosim_check_passes_every_fmi3_fmu_with_the_fmi3_calls(fmi3, capsys):
+    from harness.cli import main
+
+    status = main(["check", *[str(fmi3[m]) for m in MODELS], "--steps", "10", "--strict"])
+    out = capsys.readouterr().out
+    assert status == 0, out
+    summary = out.strip().splitlines()[-1]
+    assert summary.startswith("pipe-cosim check: 4 FMU(s): 71 passed, 0 failed"), summary  # 1 n/a: Passive's
+    assert "fmi3SerializeFMUState/fmi3DeserializeFMUState into a fresh instance" in out
+    assert "fmi3EnterConfigurationMode in Step Mode: fmi3EnterConfigurationMode returned fmi3Error" in out
+    assert "fmi2" not in out  # every call and status named as FMI 3.0's

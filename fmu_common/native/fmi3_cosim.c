@@ -903,9 +903,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance_, fmi3Float64 t, fmi3Float64 h,
     } else {
         char msg[FMU_MSG] = "";
         c->outputs_valid = 0;
-        if (FMU_MODEL.step(c->core, c->values, t, h, msg) != 0) {
+        int rc = FMU_MODEL.step(c->core, c->values, t, h, msg);
+        if (rc != 0) { /* FMU_REFUSED: nothing changed, the FMU goes on (as fmi2_cosim.c) */
             step_call(call, sizeof call, t, h);
-            return fail(c, call, msg);
+            return rc == FMU_REFUSED ? error(c, "%s: %s", call, msg) : fail(c, call, msg);
         }
         c->st.time = t + h;
         if (lastSuccessfulTime) *lastSuccessfulTime = c->st.time;

@@ -120,6 +120,17 @@ class NotApplicable(Exception):
     """The check does not apply to this FMU (the message says why)."""
 
 
+def label(check_id: str, fmi_version: str = "2.0") -> str:
+    """The check's label for an FMU of that FMI version (an FMI 3.0 FMU is checked with the FMI 3.0 calls)."""
+    text = LABELS[check_id]
+    if not fmi_version.startswith("3."):
+        return text
+    if check_id == "wrong-setup-after-init":
+        return "wrong state: fmi3EnterConfigurationMode in Step Mode"
+    return text.replace("fmi2", "fmi3").replace("FMUstate", "FMUState").replace("DeSerialize", "Deserialize") \
+        .replace("FMI 2.0 call", "FMI 3.0 call")
+
+
 def grade(check_id: str, finding: str, forbidden_call_made: bool) -> str:
     """``fail`` or ``warn`` for a finding of ``check_id``: ``finding`` is ``"finding"`` (CheckFailed),
     ``"warning"`` (CheckWarning) or ``"error"`` (an FMI call failed, the process died or hung)."""

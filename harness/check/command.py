@@ -7,12 +7,12 @@ import sys
 import time
 from pathlib import Path
 
-from harness.check.catalog import CHECK_IDS, DEFAULT_RTOL, DEFAULT_STEPS, DEFAULT_TIMEOUT, LABELS
+from harness.check.catalog import CHECK_IDS, DEFAULT_RTOL, DEFAULT_STEPS, DEFAULT_TIMEOUT, label
 from harness.check.runner import fmu_problem, parse_settings, run_checks
 
 
 def add_check_arguments(parser) -> None:
-    parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 co-simulation FMUs to check")
+    parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 or 3.0 co-simulation FMUs to check")
     parser.add_argument("--steps", type=int, default=DEFAULT_STEPS, metavar="N",
                         help=f"communication steps per run (2..100000, default {DEFAULT_STEPS})")
     parser.add_argument("--step", type=float, default=None, metavar="H",
@@ -64,15 +64,16 @@ def run_check_command(args) -> int:
               f"{md.generationTool or 'an unnamed tool'})", flush=True)
         wall = time.perf_counter()
         results = run_checks(path, args.steps, args.step, args.rtol, args.timeout, only, settings[path])
+        version = md.fmiVersion
         counts = {"pass": 0, "fail": 0, "warn": 0, "n/a": 0}
         for r in results:
             counts[r.status] += 1
             head, *rest = r.detail.splitlines() or [""]
             if r.status == "n/a":
-                print(f"  n/a   {LABELS[r.id]} ({head})")
+                print(f"  n/a   {label(r.id, version)} ({head})")
             else:
                 mark = {"pass": "PASS", "fail": "FAIL", "warn": "FAIL" if strict else "WARN"}[r.status]
-                print(f"  {mark}  {LABELS[r.id]}: {head}")
+                print(f"  {mark}  {label(r.id, version)}: {head}")
             for line in rest + (["(a warning; --strict fails it)"] if strict and r.status == "warn" else []):
                 print(f"          {line}")
         print(f"  {path.name}: {_counts_text(counts, strict)} ({time.perf_counter() - wall:.1f} s)", flush=True)

@@ -3,6 +3,13 @@
 ``start`` when a check begins, ``forbidden`` just before it makes a call that FMI 2.0.4 forbids the importer (so
 that the parent grades a crash from there on as the answer to that call), ``result`` with pass, fail, warn or n/a.
 One cohesive thing: the checks themselves, one method each (module over 500 lines for that reason).
+
+FMI 3.0 co-simulation FMUs get the same checks with the FMI 3.0 calls (``harness.cosim.fmi3.FMU3Instance``, its
+flat view of the arrays): fmi3DoStep, fmi3Reset, fmi3Get/SetFMUState, fmi3(De)serializeFMUState, fmi3GetFloat64
+and fmi3SetFloat64 of a wrong value reference or of a whole array with one element changed; FMI 3.0 has no
+fmi2SetupExperiment, so ``wrong-setup-after-init`` is fmi3EnterConfigurationMode in Step Mode there (the FMUs'
+structural parameters are not tunable: no Reconfiguration Mode). The grading is the same: FMI 3.0 also makes the
+importer keep to the state machine (section 3.2 / 4.2) and leaves the FMU's answer to other calls open.
 """
 from __future__ import annotations
 
@@ -16,12 +23,35 @@ from pathlib import Path
 from harness.check.catalog import (BY_ID, FORBIDDEN, VARIABLE_PATTERN, CheckFailed, CheckWarning, NotApplicable, Run,
                                    count_text, grade, status_name)
 from harness.cosim.fmi import _RAW, FMUInstance, fmi2ValueReference, read_variables
+from harness.cosim.fmi3 import FMU3Instance, read_variables3
 from harness.errors import FMUCallError, HarnessError
+
+#: FMI 2.0 function -> its FMI 3.0 counterpart (the calls the checks make by name)
+FMI3_CALLS = {"fmi2Reset": "fmi3Reset", "fmi2Terminate": "fmi3Terminate", "fmi2GetFMUstate": "fmi3GetFMUState",
+              "fmi2SetFMUstate": "fmi3SetFMUState", "fmi2FreeFMUstate": "fmi3FreeFMUState",
+              "fmi2SerializedFMUstateSize": "fmi3SerializedFMUStateSize",
+              "fmi2SerializeFMUstate": "fmi3SerializeFMUState", "fmi2DeSerializeFMUstate": "fmi3DeserializeFMUState",
+              "fmi2ExitInitializationMode": "fmi3ExitInitializationMode", "fmi2GetReal": "fmi3GetFloat64",
+              "fmi2SetReal": "fmi3SetFloat64"}
 
 
 class CheckedInstance(FMUInstance):
     """An ``FMUInstance`` that lets fmi2Warning through (FMI 2.0.4 section 2.1.3: the computation can continue)
     and records it in ``warnings`` as (function, log messages); every other status above fmi2OK still raises."""
+
+    def __init__(self, path, name: str, warnings: list):
+        self.warnings = warnings
+        super().__init__(path, name)
+
+    def _failed(self, function: str, status: int):
+        if status == 1:
+            self.warnings.append((function, self.take_messages()))
+            return
+        super()._failed(function, status)
+
+
+class CheckedInstance3(FMU3Instance):
+    """``CheckedInstance`` for an FMI 3.0 FMU (fmi3Warning let through and recorded)."""
 
     def __init__(self, path, name: str, warnings: list):
         self.warnings = warnings
@@ -42,7 +72,8 @@ class Exerciser:
 
         self.path = Path(path)
         self.md = read_model_description(str(self.path))
-        self.variables = read_variables(self.md)
+        self.fmi3 = self.md.fmiVersion.startswith("3.")
+        self.variables = read_variables3(self.md)[0] if self.fmi3 else read_variables(self.md)
         cs = self.md.coSimulation
         self.caps = {k: bool(getattr(cs, k, False)) for k in (
             "canGetAndSetFMUstate", "canSerializeFMUstate", "canHandleVariableCommunicationStepSize")}
@@ -88,15 +119,26 @@ class Exerciser:
     # -- instances ------------------------------------------------------------------------------------
     def new(self):
         self._count += 1
-        return CheckedInstance(self.path, f"check{self._count}", self.warnings)
+        cls = CheckedInstance3 if self.fmi3 else CheckedInstance
+        return cls(self.path, f"check{self._count}", self.warnings)
 
-    @staticmethod
-    def free(inst) -> None:
-        """fmi2FreeInstance explicitly (its status is void), then unload."""
+    def fn(self, function: str) -> str:
+        """The FMI function of this FMU's version for the FMI 2.0 name."""
+        return FMI3_CALLS.get(function, function) if self.fmi3 else function
+
+    def free(self, inst) -> None:
+        """fmi2FreeInstance / fmi3FreeInstance explicitly (its status is void), then unload."""
         if inst.fmu is not None and inst.fmu.component:
-            inst.fmu.fmi2FreeInstance(inst.fmu.component)
+            (inst.fmu.fmi3FreeInstance if self.fmi3 else inst.fmu.fmi2FreeInstance)(inst.fmu.component)
             inst.fmu.component = None
         inst.close()
+
+    def step_call(self, t: float, h: float, no_rewind: int = 1) -> tuple:
+        """(function, arguments) of one step from t by h."""
+        if not self.fmi3:
+            return "fmi2DoStep", (t, h, no_rewind)
+        flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()]
+        return "fmi3DoStep", (t, h, bool(no_rewind), *[ctypes.byref(f) for f in flags])
 
     def start(self, inst, t0: float | None = None) -> None:
         """Setup, initialization with every parameter and input at its start value."""
@@ -148,7 +190,8 @@ class Exerciser:
             if b["in"] is not None:
                 inst.set_from(*b["in"])
             inst.time = t
-            inst.call("fmi2DoStep", t, h, 0 if rewind else 1)
+            function, args = self.step_call(t, h, 0 if rewind else 1)
+            inst.call(function, *args)
             inst.time = t + h
             self.record(inst, run, t + h, b)
         if not any(r is run for r in self.runs):
@@ -168,14 +211,12 @@ class Exerciser:
         return self.cache["run1"]
 
     # -- checks ---------------------------------------------------------------------------------------
-    @staticmethod
-    def reset(inst) -> None:
-        inst.call("fmi2Reset")
+    def reset(self, inst) -> None:
+        inst.call(self.fn("fmi2Reset"))
         inst._state = "instantiated"  # FMUInstance.close terminates only a stepping instance
 
-    @staticmethod
-    def terminate(inst) -> None:
-        inst.call("fmi2Terminate")
+    def terminate(self, inst) -> None:
+        inst.call(self.fn("fmi2Terminate"))
         inst._state = "terminated"
 
     def check_sequence(self) -> str:
@@ -268,24 +309,41 @@ class Exerciser:
         inst.setup_experiment(self.t0)
         inst.enter_initialization_mode()
 
+    def _wrong_step(self, prepare, t: float, h: float):
+        function, args = self.step_call(t, h)
+        return self._wrong(prepare, function, *args)
+
     def check_wrong_dostep_instantiated(self):
-        return self._wrong(lambda inst: None, "fmi2DoStep", self.t0, self.h, 1)
+        return self._wrong_step(lambda inst: None, self.t0, self.h)
 
     def check_wrong_dostep_initialization(self):
-        return self._wrong(self._initializing, "fmi2DoStep", self.t0, self.h, 1)
+        return self._wrong_step(self._initializing, self.t0, self.h)
 
     def check_wrong_enter_twice(self):
+        if self.fmi3:
+            return self._wrong(self._initializing, "fmi3EnterInitializationMode", False, 0.0, self.t0, False, 0.0)
         return self._wrong(self._initializing, "fmi2EnterInitializationMode")
 
     def check_wrong_exit_without_enter(self):
-        return self._wrong(self._setup, "fmi2ExitInitializationMode")
+        return self._wrong(self._setup, self.fn("fmi2ExitInitializationMode"))
 
     def check_wrong_setup_after_init(self):
+        if self.fmi3:  # no fmi3SetupExperiment: Configuration Mode is for Instantiated only
+            return self._wrong(self.start, "fmi3EnterConfigurationMode")
         return self._wrong(self.start, "fmi2SetupExperiment", 0, 0.0, self.t0, 0, 0.0)
 
     def _wrong_set(self, name: str, value_of, what: str):
         """fmi2Set* of ``name`` while stepping, to ``value_of(inst)``: must be refused."""
         v = self.variables[name]
+        if self.fmi3:
+            def arguments3(inst):  # the whole FMI 3.0 variable, this element set to the value
+                plan = inst._plan([v.array or name], v.type)
+                value = value_of(inst)
+                if plan.n_values > 1:
+                    inst.call(plan.get_name, plan.vrs, len(plan.vrs), plan.stage, plan.n_values)
+                plan.stage[v.index if v.array else 0] = value
+                return plan.vrs, len(plan.vrs), plan.stage, plan.n_values
+            return self._wrong(self._stepping, inst_plan_setter(v), arguments3, what=what)
         ctype, _, setter = _RAW[v.type]
 
         def arguments(inst):
@@ -313,10 +371,10 @@ class Exerciser:
         def terminated(inst):
             self._stepping(inst)
             self.terminate(inst)
-        return self._wrong(terminated, "fmi2DoStep", self.t0 + self.h, self.h, 1)
+        return self._wrong_step(terminated, self.t0 + self.h, self.h)
 
     def check_wrong_negative_step(self):
-        return self._wrong(self.start, "fmi2DoStep", self.t0, -self.h, 1)
+        return self._wrong_step(self.start, self.t0, -self.h)
 
     def check_wrong_value_reference(self):
         """fmi2GetReal and fmi2SetReal of a value reference no variable has, and fmi2SetReal of a Real constant
@@ -324,18 +382,24 @@ class Exerciser:
         used = {v.value_reference for v in self.variables.values()}
         top = max(used, default=-1)
         wrong = top + 1 if top < 2 ** 32 - 1 else next(k for k in range(2 ** 32) if k not in used)
+        if self.fmi3:  # the value references of the independent variable and the layer's own count as used
+            used |= {v.valueReference for v in self.md.modelVariables}
+            top = max(used, default=-1)
+            wrong = top + 1
         real = ctypes.c_double
-        calls = [f"fmi2GetReal and fmi2SetReal of valueReference {wrong} (no variable has it)"]
-        self._wrong(self._stepping, "fmi2GetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)()),
+        get, put = self.fn("fmi2GetReal"), self.fn("fmi2SetReal")
+        more = (1,) if self.fmi3 else ()  # FMI 3.0: nValues
+        calls = [f"{get} and {put} of valueReference {wrong} (no variable has it)"]
+        self._wrong(self._stepping, get, lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)(), *more),
                     what=f"valueReference {wrong} (no variable has it) read: ")
-        self._wrong(self._stepping, "fmi2SetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)(0.0)),
+        self._wrong(self._stepping, put, lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)(0.0), *more),
                     what=f"valueReference {wrong} (no variable has it) set: ")
         constants = [x for x in self.variables.values() if x.variability == "constant" and x.type == "Real"
                      and x.start is not None]
         if constants:
             c = constants[0]
             self._wrong_set(c.name, lambda inst: float(c.start), f"the constant {c.name} set to its start value: ")
-            calls.append(f"fmi2SetReal of the constant {c.name}")
+            calls.append(f"{put} of the constant {c.name}")
         return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
                 "afterwards")
 
@@ -349,11 +413,11 @@ class Exerciser:
         k1 = self.n // 2
         inst, head, state = self._saved_at(k1)
         first = self.steps(inst, self.uniform(k1), self._continuing(head), rewind=True)
-        inst.call("fmi2SetFMUstate", state)
+        inst.call(self.fn("fmi2SetFMUstate"), state)
         again = Run()
         self.record(inst, again, head.times[-1], self._buffers(inst))  # the outputs at t1 count too
         again = self.steps(inst, self.uniform(k1), again, rewind=True)
-        inst.call("fmi2FreeFMUstate", ctypes.byref(state))
+        inst.call(self.fn("fmi2FreeFMUstate"), ctypes.byref(state))
         self.free(inst)
         why = first.same_as(again)
         if why:
@@ -375,7 +439,7 @@ class Exerciser:
         self.start(inst)
         head = self.steps(inst, self.uniform(0, k1))
         state = fmi2FMUstate()
-        inst.call("fmi2GetFMUstate", ctypes.byref(state))
+        inst.call(self.fn("fmi2GetFMUstate"), ctypes.byref(state))
         return inst, head, state
 
     @staticmethod
@@ -390,20 +454,21 @@ class Exerciser:
         k1 = self.n // 2
         inst, head, state = self._saved_at(k1)
         size = ctypes.c_size_t()
-        inst.call("fmi2SerializedFMUstateSize", state, ctypes.byref(size))
-        buf = ctypes.create_string_buffer(size.value)
-        inst.call("fmi2SerializeFMUstate", state, buf, size)
-        data = buf.raw
-        inst.call("fmi2FreeFMUstate", ctypes.byref(state))
+        inst.call(self.fn("fmi2SerializedFMUstateSize"), state, ctypes.byref(size))
+        buf = (ctypes.c_uint8 * size.value)() if self.fmi3 else ctypes.create_string_buffer(size.value)
+        inst.call(self.fn("fmi2SerializeFMUstate"), state, buf, size)
+        data = bytes(buf) if self.fmi3 else buf.raw
+        inst.call(self.fn("fmi2FreeFMUstate"), ctypes.byref(state))
         first = self.steps(inst, self.uniform(k1), self._continuing(head))
         self.free(inst)
         fresh = self.new()
         self.start(fresh)
-        buf2 = ctypes.create_string_buffer(data, len(data))
+        buf2 = (ctypes.c_uint8 * len(data)).from_buffer_copy(data) if self.fmi3 else \
+            ctypes.create_string_buffer(data, len(data))
         state2 = fmi2FMUstate()
-        fresh.call("fmi2DeSerializeFMUstate", buf2, len(data), ctypes.byref(state2))
-        fresh.call("fmi2SetFMUstate", state2)
-        fresh.call("fmi2FreeFMUstate", ctypes.byref(state2))
+        fresh.call(self.fn("fmi2DeSerializeFMUstate"), buf2, len(data), ctypes.byref(state2))
+        fresh.call(self.fn("fmi2SetFMUstate"), state2)
+        fresh.call(self.fn("fmi2FreeFMUstate"), ctypes.byref(state2))
         again = Run()
         self.record(fresh, again, head.times[-1], self._buffers(fresh))  # the outputs at t1 count too
         again = self.steps(fresh, self.uniform(k1), again)
@@ -485,6 +550,11 @@ class Exerciser:
         return f"{len(self.real_outputs)} Real outputs finite at {points} communication points of {len(self.runs)} runs"
 
 
+def inst_plan_setter(v) -> str:
+    """The fmi3Set* function of a flat FMI 3.0 variable."""
+    return {"Float64": "fmi3SetFloat64", "Enumeration": "fmi3SetInt64"}.get(v.fmi3_type, f"fmi3Set{v.fmi3_type}")
+
+
 def child_main(argv) -> int:
     """``python -m harness.check.exerciser --child FMU --results FILE ...``: run checks, one JSON line per event."""
     import faulthandler
@@ -522,6 +592,8 @@ def child_main(argv) -> int:
                 status, detail = grade(cid, "error", ex.forbidden_made), str(exc)
             except Exception as exc:  # an FMPy/ctypes failure: still a finding about this FMU
                 status, detail = grade(cid, "error", ex.forbidden_made), f"{type(exc).__name__}: {exc}"
+            if ex.fmi3:  # the texts name the FMI 3.0 functions and statuses
+                detail = detail.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
             emit(id=cid, event="result", status=status, detail=detail)
     return 0
 

@@ -135,10 +135,10 @@ def fmu_problem(path: Path) -> str | None:
         md = read_model_description(str(path))
     except Exception as exc:
         return f"{path}: not an FMU (no readable modelDescription.xml: {exc})"
-    if md.fmiVersion != "2.0":
-        return f"{path}: FMI version {md.fmiVersion}; accepted: FMI 2.0 co-simulation FMUs"
+    if md.fmiVersion != "2.0" and not md.fmiVersion.startswith("3."):
+        return f"{path}: FMI version {md.fmiVersion}; accepted: FMI 2.0 or 3.0 co-simulation FMUs"
     if md.coSimulation is None:
-        return f"{path}: not a co-simulation FMU (model exchange only); accepted: FMI 2.0 co-simulation FMUs"
+        return f"{path}: not a co-simulation FMU (model exchange only); accepted: FMI 2.0 or 3.0 co-simulation FMUs"
     return None
 
 
@@ -147,10 +147,14 @@ def parse_settings(texts, paths) -> tuple[dict, list[str]]:
     from fmpy import read_model_description
 
     from harness.cosim.fmi import FMUInstance, read_variables
+    from harness.cosim.fmi3 import read_variables3
+
+    def flat(md):  # an FMI 3.0 FMU's arrays as their elements q1[k], as the checks see them
+        return read_variables3(md)[0] if md.fmiVersion.startswith("3.") else read_variables(md)
 
     per_fmu = {path: {} for path in paths}
     problems = []
-    variables = {path: read_variables(read_model_description(str(path))) for path in paths}
+    variables = {path: flat(read_model_description(str(path))) for path in paths}
     for text in texts:
         name, sep, value = (x.strip() for x in text.partition("="))
         if not sep or not name or not value:

@@ -1,6 +1,13 @@
 /* A hand-written FMI 2.0 co-simulation FMU (no Python): dx/dt = -k x + u, explicit Euler in equal sub-steps
  * of at most 0.01 s. It keeps the FMI 2.0 state machine and implements the FMU state functions; the
- * pipe-cosim check tests use it as a foreign, non-pythonfmu FMU. */
+ * pipe-cosim check tests use it as a foreign, non-pythonfmu FMU.
+ *
+ * Built with -DREFERENCE_LIKE it answers like the Reference FMUs (modelica/Reference-FMUs, FMI_VERSION=2)
+ * do: fmi2SetReal of the fixed parameter k and of the output x in Step Complete return fmi2OK (their
+ * fmi2Functions.c allows fmi2SetReal in Step Complete, and their Dahlquist model.c checks k for Model
+ * Exchange only and x not at all). FMI 2.0.4 forbids the importer those calls without obliging the FMU to
+ * refuse them; everything else is as without the flag. With -DSTEP_WARNING every fmi2DoStep that succeeds
+ * returns fmi2Warning (FMI 2.0.4 section 2.1.3: things are not quite right, but the computation can continue). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -73,11 +80,16 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     }
     return fmi2OK;
 }
+#ifdef REFERENCE_LIKE
+#define X_AND_K_SETTABLE (INSTANTIATED | INITIALIZATION | STEPPING)
+#else
+#define X_AND_K_SETTABLE (INSTANTIATED | INITIALIZATION)
+#endif
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[])
 {
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] == 0) { ALLOW(INSTANTIATED | INITIALIZATION, "fmi2SetReal of the output x"); S->d.x = value[i]; }
-        else if (vr[i] == 1) { ALLOW(INSTANTIATED | INITIALIZATION, "fmi2SetReal of the fixed k"); S->d.k = value[i]; }
+        if (vr[i] == 0) { ALLOW(X_AND_K_SETTABLE, "fmi2SetReal of the output x"); S->d.x = value[i]; }
+        else if (vr[i] == 1) { ALLOW(X_AND_K_SETTABLE, "fmi2SetReal of the fixed k"); S->d.k = value[i]; }
         else if (vr[i] == 2) { ALLOW(INSTANTIATED | INITIALIZATION | STEPPING, "fmi2SetReal of u"); S->d.u = value[i]; }
         else return fail(c, "fmi2SetReal: unknown value reference");
     }
@@ -139,7 +151,13 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (n < 1) n = 1;
     for (int i = 0; i < n; i++) S->d.x += h / n * (-S->d.k * S->d.x + S->d.u);
     S->d.time = t + h;
+#ifdef STEP_WARNING
+    if (S->cb.logger) S->cb.logger(S->cb.componentEnvironment, S->name, fmi2Warning, "logStatusWarning",
+                                   "a test warning after the step");
+    return fmi2Warning;
+#else
     return fmi2OK;
+#endif
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { return fail(c, "fmi2CancelStep: no asynchronous steps"); }
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status* v) { return fail(c, "fmi2GetStatus: not supported"); }
