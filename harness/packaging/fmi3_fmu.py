@@ -151,10 +151,10 @@ def fmi3_variables(ports, n_modes: int) -> list[F3Variable]:
         if p.name == "n_channels":
             v.type = "UInt64"
         out.append(v)
-    if "n_modes" not in by_name:
-        out.append(_n_modes(n_modes_vr, n_modes, f"Number n of trial functions for each of s and w2 of the plant "
-                            f"this controller is built for: the size of q1, q2, q1_dot, q2_dot; fixed at build "
-                            f"time: this FMU has n = {n_modes}", first="constant"))
+    if "n_modes" not in by_name:  # declared before the arrays whose size it is (fmusim 0.0.39 needs that order)
+        out.insert(1, _n_modes(n_modes_vr, n_modes, f"Number n of trial functions for each of s and w2 of the plant "
+                               f"this controller is built for: the size of q1, q2, q1_dot, q2_dot; fixed at build "
+                               f"time: this FMU has n = {n_modes}", first="constant"))
     return out
 
 
