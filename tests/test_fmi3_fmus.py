@@ -238,3 +238,38 @@ def test_pipe_cosim_check_passes_every_fmi3_fmu_with_the_fmi3_calls(fmi3, capsys
     assert "fmi3SerializeFMUState/fmi3DeserializeFMUState into a fresh instance" in out
     assert "fmi3EnterConfigurationMode in Step Mode: fmi3EnterConfigurationMode returned fmi3Error" in out
     assert "fmi2" not in out  # every call and status named as FMI 3.0's
+
+
+def test_every_dimension_references_a_variable_declared_before_it(fmi3):
+    """FMI 3.0 allows any order; fmusim 0.0.39 crashes on a forward reference, so the build keeps this order."""
+    for model in MODELS:
+        seen = set()
+        for v in _md(fmi3[model]).find("ModelVariables"):
+            for d in v.findall("Dimension"):
+                assert d.get("start") is not None or d.get("valueReference") in seen, (model, v.get("name"))
+            seen.add(v.get("valueReference"))
+
+
+def test_ssp_over_the_fmi3_set_runs_like_the_fmi2_pair(fmi3, native, tmp_path):
+    from harness.cosim.ssp import DEFAULT_SCENARIO, load_ssp
+    from harness.packaging.ssp import write_ssp
+    from harness.studies.run import system_scenario
+
+    path = write_ssp(tmp_path, fmu_dir=fmi3["RotatingPipe"].parent, fmus="fmi3")
+    assert path.name == "PipeControlSystem-fmi3.ssp"
+    ssd = ET.fromstring(zipfile.ZipFile(path).read("SystemStructure.ssd"))
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    ends = {(c.get("startConnector"), c.get("endConnector")) for c in ssd.iterfind(".//ssd:Connection", ns)}
+    assert ends == {(a, a) for a in ("q1", "q2", "q1_dot", "q2_dot", "v_a")}  # one connection per array
+    ssp = load_ssp(path)
+    try:
+        assert len(ssp.connections) == 4 * 3 + 2  # read back element by element
+        scenario = system_scenario(ssp).with_(stop_time=STOP)
+        got = run_scenario(scenario, None, None, None, progress=False, ssp=ssp)
+    finally:
+        ssp.close()
+    assert got.error is None, got.error
+    case = load()[DEFAULT_SCENARIO].with_(stop_time=STOP)
+    ref = run_scenario(case, native["RotatingPipe"], native[case.controller], None, progress=False).series
+    assert np.array_equal(got.series["tip_lateral"], ref["tip_lateral"])
+    assert np.array_equal(got.series["v_a[1]"], ref["v_a[1]"])

@@ -23,6 +23,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from harness.cosim.fmi import read_variables
+from harness.cosim.fmi3 import read_variables3
 from harness.cosim.system import Connection
 from harness.errors import ScenarioError
 
@@ -162,7 +163,7 @@ def load_ssp(path) -> SSPSystem:
             raise SSPError(f"{where}: no ssd:System")
         system.name = root.get("name") or sys_el.get("name") or path.stem
         system.description = sys_el.get("description") or ""
-        variables = {}
+        variables, arrays = {}, {}  # flat view per component; an FMI 3.0 component's arrays
         elements = sys_el.find("ssd:Elements", NS)
         for el in (elements if elements is not None else []):
             if el.tag != _q("ssd:Component"):
@@ -185,9 +186,10 @@ def load_ssp(path) -> SSPSystem:
                 md = read_model_description(str(fmu))
             except Exception as exc:
                 raise SSPError(f"{cwhere}: {source} is not a readable FMU ({exc})") from None
-            if md.fmiVersion != "2.0" or md.coSimulation is None:
-                raise SSPError(f"{cwhere}: {source} is not an FMI 2.0 co-simulation FMU")
-            variables[cname] = read_variables(md)
+            fmi3 = md.fmiVersion.startswith("3.")
+            if (md.fmiVersion != "2.0" and not fmi3) or md.coSimulation is None:
+                raise SSPError(f"{cwhere}: {source} is not an FMI 2.0 or 3.0 co-simulation FMU")
+            variables[cname], arrays[cname] = read_variables3(md) if fmi3 else (read_variables(md), {})
             system.components.append((cname, fmu))
             for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
                 if binding.get("prefix"):
@@ -228,6 +230,14 @@ def load_ssp(path) -> SSPSystem:
             if len(c):
                 raise SSPError(f"{kwhere} ({label}): transformations ({c[0].tag.rpartition('}')[2]}) are not "
                                "supported")
+            if all(e in variables for e in ends[0::2]) and ends[1] in arrays[ends[0]] and ends[3] in arrays[ends[2]]:
+                a, b = arrays[ends[0]][ends[1]], arrays[ends[2]][ends[3]]  # FMI 3.0 array to array
+                if (a.causality, b.causality) != ("output", "input") or a.size != b.size:
+                    raise SSPError(f"{kwhere} ({label}): an array connection needs an output and an input array "
+                                   f"of the same size ({a.causality} of {a.size}, {b.causality} of {b.size})")
+                for k in range(1, a.size + 1):
+                    system.connections.append(Connection(ends[0], f"{ends[1]}[{k}]", ends[2], f"{ends[3]}[{k}]"))
+                continue
             for comp, port, kind in ((ends[0], ends[1], "output"), (ends[2], ends[3], "input")):
                 if comp not in variables:
                     raise SSPError(f"{kwhere} ({label}): no component {comp!r}; components: "

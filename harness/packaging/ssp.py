@@ -1,6 +1,11 @@
 """Writing SSP 1.0 archives: ``dist/PipeControlSystem.ssp``, the closed loop of a scenario's plant and controller
 FMUs, as ``pipe-cosim build`` writes it. The format's constants and the reader are in ``harness.cosim.ssp``; the
 writer keeps to the part of SSP 1.0 that OSP libcosim also parses (see there).
+
+``fmus`` picks the set the SSP references: ``python`` (dist/, the default), ``native`` (dist/native/) or ``fmi3``
+(dist/fmi3/, written as dist/PipeControlSystem-fmi3.ssp). SSP 1.0 has no array connectors: between two FMI 3.0
+FMUs an array is one connector and one connection by the array's name (``plant.q1 -> controller.q1``, typed
+``ssc:Real``), which ``harness.cosim.ssp`` reads back element by element; libcosim does not load FMI 3.0.
 """
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from harness.cosim.fmi import FMUInstance, read_variables
+from harness.cosim.fmi3 import read_variables3
 from harness.cosim.ssp import (_VALUE_TAGS, DEFAULT_SCENARIO, FMU_TYPE, OSP_ANNOTATION, SSD_NAME, SYSTEM_NAME, SSPError,
                                _q)
 from harness.cosim.system import System, connect_by_name
@@ -28,7 +34,8 @@ class _Described:
         self.path, self.name = Path(path), name
         self.md = read_model_description(str(path))
         self.model_name = self.md.modelName
-        self.variables = read_variables(self.md)
+        self.fmi3 = self.md.fmiVersion.startswith("3.")
+        self.variables, self.arrays = read_variables3(self.md) if self.fmi3 else (read_variables(self.md), {})
 
 
 def _fmt(value) -> str:
@@ -39,12 +46,51 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str = SYSTEM_NAME) -> Path:
-    """``out_dir/<name>.ssp`` for the closed loop of ``scenario`` (plant and controller FMUs from fmu_dir)."""
+#: the FMU sets an SSP can reference: folder under the build's output folder, suffix of the SSP's name
+FMU_SETS = {"python": ("", ""), "native": ("native", "-native"), "fmi3": ("fmi3", "-fmi3")}
+
+
+def _array_connections(comps, connections):
+    """Connections as SSP connectors: element connections between two FMI 3.0 arrays, all elements in order,
+    become one connection of the arrays; everything else stays as it is."""
+    by_name = {c.name: c for c in comps}
+    out, seen = [], set()
+    for c in connections:
+        src, dst = by_name[c.source], by_name[c.target]
+        a, b = src.variables[c.output], dst.variables[c.input]
+        arr_a, arr_b = getattr(a, "array", None), getattr(b, "array", None)
+        if arr_a and arr_b:
+            key = (c.source, arr_a, c.target, arr_b)
+            if key in seen:
+                continue
+            members = [x for x in connections if (x.source, x.target) == (c.source, c.target)
+                       and getattr(src.variables[x.output], "array", None) == arr_a]
+            size = src.arrays[arr_a].size
+            if size == dst.arrays[arr_b].size and [src.variables[x.output].index for x in members] == list(range(size)) \
+                    and [dst.variables[x.input].index for x in members] == list(range(size)):
+                seen.add(key)
+                out.append(type(c)(c.source, arr_a, c.target, arr_b))
+                continue
+        for comp, port in ((src, a), (dst, b)):
+            if getattr(port, "array", None):
+                raise SSPError(f"{comp.name}.{port.name} is an element of the FMI 3.0 array {port.array}; SSP 1.0 "
+                               "connects whole arrays only (between two FMI 3.0 FMUs)")
+        out.append(c)
+    return out
+
+
+def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str | None = None,
+              fmus: str = "python") -> Path:
+    """``out_dir/<name>.ssp`` for the closed loop of ``scenario`` with the plant and controller FMUs of the set
+    ``fmus`` (python, native or fmi3: from out_dir, out_dir/native, out_dir/fmi3, or from fmu_dir); name default
+    PipeControlSystem, PipeControlSystem-native, PipeControlSystem-fmi3."""
     from harness.studies.scenarios import load, open_inputs
 
+    if fmus not in FMU_SETS:
+        raise SSPError(f"fmus = {fmus!r} is not accepted; accepted: {', '.join(FMU_SETS)}")
     out_dir = Path(out_dir)
-    fmu_dir = Path(fmu_dir) if fmu_dir is not None else out_dir
+    fmu_dir = Path(fmu_dir) if fmu_dir is not None else out_dir / FMU_SETS[fmus][0]
+    name = name or SYSTEM_NAME + FMU_SETS[fmus][1]
     s = load()[scenario]
     comps = []
     for comp, ref in (("plant", s.plant), ("controller", s.controller)):
@@ -63,13 +109,15 @@ def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str
     sys_el = ET.SubElement(root, _q("ssd:System"), name=name,
                            description=f"Closed loop of scenario {scenario}: {s.description}")
     elements = ET.SubElement(sys_el, _q("ssd:Elements"))
-    used = {(c.source, c.output) for c in system.connections} | {(c.target, c.input) for c in system.connections}
+    written = _array_connections(comps, system.connections)
+    used = {(c.source, c.output) for c in written} | {(c.target, c.input) for c in written}
     ssv_files = {}
     for comp in comps:
         el = ET.SubElement(elements, _q("ssd:Component"), name=comp.name, type=FMU_TYPE,
                            source=f"resources/{comp.path.name}")
         connectors = ET.SubElement(el, _q("ssd:Connectors"))
-        for v in comp.variables.values():
+        ports = [v for v in comp.variables.values() if not getattr(v, "array", None)] + list(comp.arrays.values())
+        for v in ports:
             if (comp.name, v.name) in used:
                 con = ET.SubElement(connectors, _q("ssd:Connector"), name=v.name, kind=v.causality)
                 ET.SubElement(con, _q(f"ssc:{_VALUE_TAGS[v.type]}"))
@@ -89,7 +137,7 @@ def write_ssp(out_dir, fmu_dir=None, scenario: str = DEFAULT_SCENARIO, name: str
             ET.indent(pset)
             ssv_files[ssv] = ET.tostring(pset, encoding="UTF-8", xml_declaration=True)
     connections = ET.SubElement(sys_el, _q("ssd:Connections"))
-    for c in system.connections:
+    for c in written:
         ET.SubElement(connections, _q("ssd:Connection"), startElement=c.source, startConnector=c.output,
                       endElement=c.target, endConnector=c.input)
     exp = ET.SubElement(root, _q("ssd:DefaultExperiment"), startTime="0.0", stopTime=repr(float(s.stop_time)))
