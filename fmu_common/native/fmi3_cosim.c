@@ -55,6 +55,8 @@ static const char* const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard",
 typedef struct {
     Mode mode;
     double start_time, time;
+    int stop_defined; /* stopTime of fmi3EnterInitializationMode: no step may end past it (as fmi2_cosim.c) */
+    double stop_time;
     int failed;
     char failed_message[FMU_MSG];
 } Status;
@@ -343,7 +345,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance_, fmi3Boolean toler
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     INSTANCE
-    (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
+    (void)toleranceDefined, (void)tolerance;
     if (refused_in_mode(c, "fmi3EnterInitializationMode", "once, in Instantiated (after fmi3Instantiate* or "
                         "fmi3Reset)", M_INSTANTIATED))
         return fmi3Error;
@@ -353,7 +355,17 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance_, fmi3Boolean toler
         snprintf(why, sizeof why, "startTime = %s is not accepted; accepted: a finite time in s", r);
         return fail(c, "fmi3EnterInitializationMode", why);
     }
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
+        char why[FMU_MSG], r1[40], r0[40];
+        fmu_repr(stopTime, r1, sizeof r1);
+        fmu_repr(startTime, r0, sizeof r0);
+        snprintf(why, sizeof why, "stopTime = %s s is not accepted; accepted: a finite time >= startTime = %s s", r1,
+                 r0);
+        return fail(c, "fmi3EnterInitializationMode", why);
+    }
     c->st.start_time = c->st.time = startTime;
+    c->st.stop_defined = stopTimeDefined != fmi3False;
+    c->st.stop_time = stopTime;
     c->st.mode = M_INITIALIZATION;
     c->outputs_valid = 0;
     return fmi3OK;
@@ -900,6 +912,11 @@ fmi3Status fmi3DoStep(fmi3Instance instance_, fmi3Float64 t, fmi3Float64 h,
         fmu_repr(time, now, sizeof now);
         snprintf(why, sizeof why, "currentCommunicationPoint = %s s is not accepted; accepted: the FMU's time %s s "
                  "(the end of the previous step or of a restored state)", r, now);
+    } else if (c->st.stop_defined && t + h > c->st.stop_time + TIME_TOLERANCE * fmax(1.0, fabs(c->st.stop_time))) {
+        fmu_repr(t + h, r, sizeof r);
+        fmu_repr(c->st.stop_time, now, sizeof now);
+        snprintf(why, sizeof why, "the step would end at %s s, past stopTime = %s s of fmi3EnterInitializationMode; "
+                 "accepted: steps that end at or before stopTime", r, now);
     } else {
         char msg[FMU_MSG] = "";
         c->outputs_valid = 0;

@@ -64,6 +64,21 @@ class CheckedInstance3(FMU3Instance):
         super()._failed(function, status)
 
 
+class CheckedInstance(FMUInstance):
+    """An ``FMUInstance`` that lets fmi2Warning through (FMI 2.0.4 section 2.1.3: the computation can continue)
+    and records it in ``warnings`` as (function, log messages); every other status above fmi2OK still raises."""
+
+    def __init__(self, path, name: str, warnings: list):
+        self.warnings = warnings
+        super().__init__(path, name)
+
+    def _failed(self, function: str, status: int):
+        if status == 1:
+            self.warnings.append((function, self.take_messages()))
+            return
+        super()._failed(function, status)
+
+
 class Exerciser:
     """Runs the checks on one FMU in this process."""
 
@@ -140,9 +155,10 @@ class Exerciser:
         flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()]
         return "fmi3DoStep", (t, h, bool(no_rewind), *[ctypes.byref(f) for f in flags])
 
-    def start(self, inst, t0: float | None = None) -> None:
-        """Setup, initialization with every parameter and input at its start value."""
-        inst.setup_experiment(self.t0 if t0 is None else t0)
+    def start(self, inst, t0: float | None = None, stop: float | None = None) -> None:
+        """Setup (with ``stop`` as a defined stopTime, if given), initialization with every parameter and input
+        at its start value."""
+        inst.setup_experiment(self.t0 if t0 is None else t0, stop)
         inst.enter_initialization_mode()
         names = self.parameters + self.inputs
         inst.set_values({n: self.value(n) for n in names + [n for n in self.settings if n not in names]})
@@ -402,6 +418,37 @@ class Exerciser:
             calls.append(f"{put} of the constant {c.name}")
         return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
                 "afterwards")
+
+    def check_wrong_value_reference(self):
+        """fmi2GetReal and fmi2SetReal of a value reference no variable has, and fmi2SetReal of a Real constant
+        if there is one, each while stepping in a fresh instance: fmi2Error (FMI 2.0.4 section 2.1.2)."""
+        used = {v.value_reference for v in self.variables.values()}
+        top = max(used, default=-1)
+        wrong = top + 1 if top < 2 ** 32 - 1 else next(k for k in range(2 ** 32) if k not in used)
+        real = ctypes.c_double
+        calls = [f"fmi2GetReal and fmi2SetReal of valueReference {wrong} (no variable has it)"]
+        self._wrong(self._stepping, "fmi2GetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)()),
+                    what=f"valueReference {wrong} (no variable has it) read: ")
+        self._wrong(self._stepping, "fmi2SetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)(0.0)),
+                    what=f"valueReference {wrong} (no variable has it) set: ")
+        constants = [x for x in self.variables.values() if x.variability == "constant" and x.type == "Real"
+                     and x.start is not None]
+        if constants:
+            c = constants[0]
+            self._wrong_set(c.name, lambda inst: float(c.start), f"the constant {c.name} set to its start value: ")
+            calls.append(f"fmi2SetReal of the constant {c.name}")
+        return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
+                "afterwards")
+
+    def check_wrong_past_stop_time(self):
+        """Setup with stopTime = t0 + 2 h, two steps of h (they end on stopTime), then one more: fmi2Error."""
+        stop = self.t0 + 2 * self.h
+
+        def to_the_stop_time(inst):
+            self.start(inst, stop=stop)
+            self.steps(inst, [0, 1, 2])
+        return (f"stopTime = {stop!r} s defined: two steps of {self.h!r} s to it returned fmi2OK, "
+                + self._wrong_step(to_the_stop_time, stop, self.h))
 
     def _needs(self, *flags):
         missing = [f for f in flags if not self.caps[f]]

@@ -304,9 +304,12 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
         sv.set("description", p.description)
     xml.set("generationTool", f"pipe-cosim {PROJECT_VERSION} build --native (C, {Path(cc).name})")
     xml.set("author", AUTHOR)
+    files = ET.SubElement(xml.find("CoSimulation"), "SourceFiles")  # tools that compile FMUs (FMPy) find them
+    for f in sources + (["plant_data.c"] if model == "RotatingPipe" else []):
+        ET.SubElement(files, "File", name=Path(f).name)
     ET.indent(xml)
     md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
-    doc = documentation_page(model, slave, ports, n_modes, tag, guid, shim=False,
+    doc = documentation_page(model, slave, ports, n_modes, tag, guid, None,
                              native={"fixed": fixed, "runtime": runtime, "sources": [f.name for f in sources]})
 
     out_dir = Path(out_dir)
@@ -392,7 +395,16 @@ def run_native_build(args, required: bool) -> int:
     """The native part of ``pipe-cosim build`` (``required``: --native was given, so no compiler is an error)."""
     from fmpy.validation import validate_fmu
 
+    from fmu_controller.laws import ControlLawError, default_gains
+
     out = Path(args.out) / "native"
+    if {"AdaptiveRobustController", "PDController"} & set(args.model or MODELS):
+        try:  # as the Python build: the gains are tuned per mode count
+            default_gains(args.modes)
+        except ControlLawError as exc:
+            print(f"pipe-cosim build: error: {exc}; the plant and PassiveController build for any n "
+                  f"(--model RotatingPipe --model PassiveController)", file=sys.stderr)
+            return 2
     try:
         settings = parse_settings(args.set)
         find_compiler(args.cc)
@@ -417,4 +429,14 @@ def run_native_build(args, required: bool) -> int:
         for p in problems:
             print(f"    {p}")
             status = 1
+    if {"RotatingPipe", "AdaptiveRobustController"} <= {p.stem for p in paths}:
+        from harness.errors import HarnessError
+        from harness.packaging.ssp import DEFAULT_SCENARIO, write_ssp
+
+        try:
+            ssp = write_ssp(out, fmu_dir=out)
+        except HarnessError as exc:  # the FMUs are built; say what failed
+            print(f"pipe-cosim build: error: writing the native SSP failed: {exc}", file=sys.stderr)
+            return 2
+        print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 of the native pair, seed case {DEFAULT_SCENARIO}")
     return status
