@@ -233,8 +233,12 @@ def test_pipe_cosim_check_passes_every_fmi3_fmu_with_the_fmi3_calls(fmi3, capsys
     status = main(["check", *[str(fmi3[m]) for m in MODELS], "--steps", "10", "--strict"])
     out = capsys.readouterr().out
     assert status == 0, out
+    from harness.check.catalog import CHECK_IDS
+
     summary = out.strip().splitlines()[-1]
-    assert summary.startswith("pipe-cosim check: 4 FMU(s): 71 passed, 0 failed"), summary  # 1 n/a: Passive's
+    passed = len(MODELS) * (len(CHECK_IDS) + 1) - 1  # + the exit line; 1 n/a: Passive has no fixed parameter
+    assert summary.startswith(f"pipe-cosim check: 4 FMU(s): {passed} passed, 0 failed"), summary
+    assert "fmi3DoStep past a defined stopTime: stopTime = 0.002 s defined" in out
     assert "fmi3SerializeFMUState/fmi3DeserializeFMUState into a fresh instance" in out
     assert "fmi3EnterConfigurationMode in Step Mode: fmi3EnterConfigurationMode returned fmi3Error" in out
     assert "fmi2" not in out  # every call and status named as FMI 3.0's

@@ -378,7 +378,7 @@ def build_fmi3_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None 
     runtime = [p.name for p in ports if p.causality == "parameter" and p.name not in fixed]
     win_cc = shutil.which("x86_64-w64-mingw32-gcc") if win64_compiler is None else win64_compiler  # "": none
     binaries = [f"{PLATFORMS['linux64'][0]}/{model}.so"] + ([f"{PLATFORMS['win64'][0]}/{model}.dll"] if win_cc else [])
-    doc = documentation_page(model, slave, ports, n_modes, tag, guid, shim=False,
+    doc = documentation_page(model, slave, ports, n_modes, tag, guid, None,
                              native={"fixed": fixed, "runtime": runtime, "sources": [f.name for f in sources]})
     doc = _fmi3_page(doc, model, variables, n_modes, guid, binaries)
 
