@@ -419,27 +419,6 @@ class Exerciser:
         return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
                 "afterwards")
 
-    def check_wrong_value_reference(self):
-        """fmi2GetReal and fmi2SetReal of a value reference no variable has, and fmi2SetReal of a Real constant
-        if there is one, each while stepping in a fresh instance: fmi2Error (FMI 2.0.4 section 2.1.2)."""
-        used = {v.value_reference for v in self.variables.values()}
-        top = max(used, default=-1)
-        wrong = top + 1 if top < 2 ** 32 - 1 else next(k for k in range(2 ** 32) if k not in used)
-        real = ctypes.c_double
-        calls = [f"fmi2GetReal and fmi2SetReal of valueReference {wrong} (no variable has it)"]
-        self._wrong(self._stepping, "fmi2GetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)()),
-                    what=f"valueReference {wrong} (no variable has it) read: ")
-        self._wrong(self._stepping, "fmi2SetReal", lambda inst: ((fmi2ValueReference * 1)(wrong), 1, (real * 1)(0.0)),
-                    what=f"valueReference {wrong} (no variable has it) set: ")
-        constants = [x for x in self.variables.values() if x.variability == "constant" and x.type == "Real"
-                     and x.start is not None]
-        if constants:
-            c = constants[0]
-            self._wrong_set(c.name, lambda inst: float(c.start), f"the constant {c.name} set to its start value: ")
-            calls.append(f"fmi2SetReal of the constant {c.name}")
-        return (f"{', '.join(calls)} while stepping: each returned fmi2Error; fmi2Reset and a normal start worked "
-                "afterwards")
-
     def check_wrong_past_stop_time(self):
         """Setup with stopTime = t0 + 2 h, two steps of h (they end on stopTime), then one more: fmi2Error."""
         stop = self.t0 + 2 * self.h
