@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import ctypes
 import os
+import shutil
 import subprocess
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import numpy as np
@@ -28,6 +30,8 @@ from harness.studies.run import run_scenario
 from harness.studies.scenarios import load
 
 MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
+MINGW, WINE = shutil.which("x86_64-w64-mingw32-gcc"), shutil.which("wine")
+HOST = Path(__file__).parent / "native" / "fmi3_host.c"
 STOP = float(os.environ.get("PIPECOSIM_FMI3_AGREEMENT_STOP", "2.0"))
 _BUILT: dict = {}
 
@@ -36,7 +40,7 @@ _BUILT: dict = {}
 def fmi3(tmp_path_factory):
     if "fmi3" not in _BUILT:
         out = tmp_path_factory.mktemp("fmi3")
-        _BUILT["fmi3"] = {p.stem: p for p in build_fmi3_fmus(out, 3, win64=False)}
+        _BUILT["fmi3"] = {p.stem: p for p in build_fmi3_fmus(out, 3, win64=bool(MINGW))}
     return _BUILT["fmi3"]
 
 
@@ -277,3 +281,73 @@ def test_ssp_over_the_fmi3_set_runs_like_the_fmi2_pair(fmi3, native, tmp_path):
     ref = run_scenario(case, native["RotatingPipe"], native[case.controller], None, progress=False).series
     assert np.array_equal(got.series["tip_lateral"], ref["tip_lateral"])
     assert np.array_equal(got.series["v_a[1]"], ref["v_a[1]"])
+
+
+# -- C importers: linux64 without Python, win64 under wine -------------------------------------------------------
+def _host(out_dir: Path, cc: str, exe: str) -> Path:
+    import fmpy
+
+    target = out_dir / exe
+    libs = [] if exe.endswith(".exe") else ["-ldl"]
+    subprocess.run([cc, "-std=c99", "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(HOST), "-o", str(target),
+                    *libs], check=True)
+    return target
+
+
+def _host_run(cmd, env):
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "refused ok" in proc.stdout, proc.stdout  # the zero step got fmi3Error
+    return [float(line.split()[2]) for line in proc.stdout.splitlines() if line.startswith("out ")]
+
+
+PLANT_CASE = dict(steps=300, h=1e-3, inputs={"v_a": [40.0, -25.0], "omega": [2.0]}, output="q2")
+
+
+def _plant_args(fmu):
+    inst = FMU3Instance(fmu, "vrs")
+    try:
+        vr = lambda n: inst.variable(n).value_reference  # noqa: E731
+        args = [inst.md.instantiationToken, str(PLANT_CASE["steps"]), repr(PLANT_CASE["h"]),
+                str(vr(PLANT_CASE["output"])), str(inst.arrays[PLANT_CASE["output"]].size)]
+        return args + [f"{vr(n)}=" + ",".join(map(repr, v)) for n, v in PLANT_CASE["inputs"].items()]
+    finally:
+        inst.close()
+
+
+def test_plant_in_a_c_importer_without_python_equals_fmpy(fmi3, tmp_path):
+    from native_support import clean_env
+
+    host = _host(tmp_path, shutil.which("cc") or "gcc", "fmi3_host")
+    with zipfile.ZipFile(fmi3["RotatingPipe"]) as z:
+        so = tmp_path / "RotatingPipe.so"
+        so.write_bytes(z.read("binaries/x86_64-linux/RotatingPipe.so"))
+    got = _host_run([str(host), str(so), *_plant_args(fmi3["RotatingPipe"])], clean_env())
+    inst = _initialised(fmi3["RotatingPipe"], values={"v_a": [40.0, -25.0], "omega": 2.0})
+    try:
+        expected = []
+        for k in range(PLANT_CASE["steps"]):
+            inst.do_step(k * PLANT_CASE["h"], PLANT_CASE["h"])
+            expected += inst.get_value("q2")
+    finally:
+        inst.close()
+    assert got == expected and max(map(abs, got)) > 0  # the same binary, the same calls: bit for bit
+
+
+@pytest.mark.skipif(not (MINGW and WINE), reason="the win64 check needs mingw-w64 and wine (apt-get install "
+                    "mingw-w64 wine); without them win64 is untested on this machine (docs/interop.md)")
+def test_win64_binary_under_wine_equals_linux64(fmi3, tmp_path):
+    from native_support import clean_env
+
+    linux, win = _host(tmp_path, shutil.which("cc") or "gcc", "fmi3_host"), _host(tmp_path, MINGW, "fmi3_host.exe")
+    with zipfile.ZipFile(fmi3["RotatingPipe"]) as z:
+        z.extractall(tmp_path / "fmu")
+    binaries = tmp_path / "fmu" / "binaries"
+    args = _plant_args(fmi3["RotatingPipe"])
+    expected = _host_run([str(linux), str(binaries / "x86_64-linux" / "RotatingPipe.so"), *args], clean_env())
+    env = clean_env(WINEDEBUG="-all", WINEPREFIX=os.environ.get("WINEPREFIX", str(Path.home() / ".wine")))
+    dll = binaries / "x86_64-windows" / "RotatingPipe.dll"
+    got = _host_run([WINE, str(win), "Z:" + str(dll).replace("/", "\\"), *args], env)
+    assert len(got) == len(expected) == PLANT_CASE["steps"] * 3
+    scale = max(abs(x) for x in expected)
+    assert max(abs(a - b) for a, b in zip(got, expected)) <= 1e-12 * scale
