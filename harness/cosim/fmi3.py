@@ -187,6 +187,7 @@ class FMU3Instance(FMUInstance):
             raise HarnessError(f"FMU '{name}': cannot load {self.path} ({exc})") from None
         self._flags = [ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()]
         self._flag_refs = [ctypes.byref(f) for f in self._flags]
+        self._step = None  # bound fmi3DoStep (do_step)
         try:
             self.fmu.instantiate(loggingOn=logging, logMessage=self._log3)
         except Exception:
@@ -308,12 +309,14 @@ class FMU3Instance(FMUInstance):
 
     def do_step(self, t: float, h: float) -> None:
         self.time = t
-        fn = self._function("fmi3DoStep")
+        step = self._step
+        if step is None:  # fmi3DoStep with the component and the four result pointers bound once
+            fast, comp = self._function("fmi3DoStep"), self.fmu.component
+            e, term, early, last = self._flag_refs
+            step = self._step = lambda t_, h_: fast(comp, t_, h_, True, e, term, early, last)
         try:
-            status = fn(self.fmu.component, t, h, True, *self._flag_refs)
+            status = step(t, h)
         except Exception as exc:
-            if self.fmu is None:
-                raise FMUCallError(self.name, "fmi3DoStep (instance closed)", t, None, []) from None
             status = getattr(exc, "status", None)
             if status is None:
                 self._broken("fmi3DoStep", exc)
@@ -325,6 +328,7 @@ class FMU3Instance(FMUInstance):
         self.time = t + h
 
     def close(self) -> None:
+        self._step = None
         if self.fmu is None:
             return
         try:
