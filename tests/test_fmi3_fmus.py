@@ -351,3 +351,19 @@ def test_win64_binary_under_wine_equals_linux64(fmi3, tmp_path):
     assert len(got) == len(expected) == PLANT_CASE["steps"] * 3
     scale = max(abs(x) for x in expected)
     assert max(abs(a - b) for a, b in zip(got, expected)) <= 1e-12 * scale
+
+
+def test_an_element_of_an_array_parameter_is_set_by_its_fmi2_name(fmi3):
+    inst = FMU3Instance(fmi3["AdaptiveRobustController"], "c")
+    try:
+        inst.setup_experiment(0.0)
+        inst.enter_initialization_mode()
+        before = inst.get_value("K_D")
+        inst.set_values({"K_D[2]": 0.5})  # read the array, change one element, write it whole
+        assert inst.get_value("K_D") == before[:1] + [0.5] + before[2:]
+        assert inst.get_value("gamma[2]") == inst.variables["gamma[2]"].start  # a run of differing units: scalars
+        with pytest.raises(FMUCallError, match=r"parameter 'K_D\[3\]' = -1.0 N.s/m is not accepted"):
+            inst.set_values({"K_D[3]": -1.0})
+        assert inst.get_value("K_D[3]") == before[2]
+    finally:
+        inst.close()

@@ -79,9 +79,12 @@ def _rebuild_if_stale(model: str, path: Path) -> None:
         return
     from fmpy import read_model_description
 
-    if "--native" in (read_model_description(str(path)).generationTool or ""):  # a native FMU: never replace it
-        print(f"pipe-cosim run: note: {path} (native) is older than the sources under {root}; rebuild it with "
-              "pipe-cosim build --native if they changed what it computes", file=sys.stderr)
+    described = read_model_description(str(path))
+    fmi3 = described.fmiVersion.startswith("3.")
+    if fmi3 or "--native" in (described.generationTool or ""):  # a native or FMI 3.0 FMU: never replace it
+        print(f"pipe-cosim run: note: {path} ({'FMI 3.0' if fmi3 else 'native'}) is older than the sources under "
+              f"{root}; rebuild it with pipe-cosim build {'--fmi3' if fmi3 else '--native'} if they changed what it "
+              "computes", file=sys.stderr)
         return
 
     try:
