@@ -22,8 +22,7 @@ import numpy as np
 import pytest
 from native_support import native_fmus
 
-from harness.cosim.fmi import open_fmu
-from harness.cosim.fmi3 import FMU3Instance
+from harness.cosim.fmi3 import FMU3Instance, open_fmu
 from harness.errors import FMUCallError
 from harness.packaging.fmi3_fmu import build_fmi3_fmus, validate_fmi3
 from harness.studies.run import run_scenario

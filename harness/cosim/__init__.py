@@ -2,6 +2,8 @@
 
 - ``fmi``: ``FMUInstance``, one FMU through FMPy's ``FMU2Slave`` (the slave); the one place an FMI call is made
   and its status checked;
+- ``fmi3``: ``FMU3Instance``, an FMI 3.0 FMU through FMPy's ``FMU3Slave`` behind the same interface (arrays seen as
+  their FMI 2.0 element names), and ``open_fmu`` for either version;
 - ``system``: instances and their connections by port name (the execution's wiring);
 - ``master``: the master algorithms (Jacobi, Gauss-Seidel, jacobi-delayed) stepping a system;
 - ``recorder``: the observer that samples variables and writes the time series;

@@ -61,23 +61,6 @@ def read_variables(md) -> dict[str, Variable]:
     return out
 
 
-def open_fmu(path: str | Path, name: str, logging: bool = True):
-    """An instance of a co-simulation FMU of either version: ``FMUInstance`` (FMI 2.0) or
-    ``harness.cosim.fmi3.FMU3Instance`` (FMI 3.0, the same interface)."""
-    path = Path(path)
-    version = None
-    if path.is_file():
-        try:
-            version = read_model_description(str(path)).fmiVersion
-        except Exception:
-            version = None
-    if version is not None and version.startswith("3."):
-        from harness.cosim.fmi3 import FMU3Instance
-
-        return FMU3Instance(path, name, logging)
-    return FMUInstance(path, name, logging)
-
-
 class FMUInstance:
     """An instantiated co-simulation FMU with its variables by name and its log messages."""
 

@@ -343,3 +343,18 @@ class FMU3Instance(FMUInstance):
             pass
         self._release()
 
+
+
+def open_fmu(path: str | Path, name: str, logging: bool = True) -> FMUInstance:
+    """An instance of a co-simulation FMU of either version: ``FMUInstance`` (FMI 2.0) or ``FMU3Instance`` (FMI
+    3.0, the same interface); here rather than in ``harness.cosim.fmi`` so that the two modules form no cycle."""
+    path = Path(path)
+    version = None
+    if path.is_file():
+        try:
+            version = read_model_description(str(path)).fmiVersion
+        except Exception:
+            version = None  # FMUInstance reports the unreadable file
+    if version is not None and version.startswith("3."):
+        return FMU3Instance(path, name, logging)
+    return FMUInstance(path, name, logging)

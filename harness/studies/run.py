@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.cosim.fmi import open_fmu
+from harness.cosim.fmi3 import open_fmu
 from harness.cosim.master import ALGORITHMS, MasterAlgorithm
 from harness.cosim.recorder import Recorder
 from harness.cosim.ssp import load_ssp
