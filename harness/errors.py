@@ -17,7 +17,7 @@ class ScenarioError(HarnessError):
 
 
 class FMUCallError(HarnessError):
-    """An FMI call returned a status other than fmi2OK (or the instantiation failed).
+    """An FMI call returned a status other than fmi2OK / fmi3OK (or the instantiation failed).
 
     Names the FMU instance, the FMI call and the simulation time, and carries the FMU's log messages.
     """
@@ -27,7 +27,8 @@ class FMUCallError(HarnessError):
         self.messages = list(messages)
         label = STATUS_NAMES[status] if status is not None and 0 <= status < len(STATUS_NAMES) else str(status)
         when = "before the first step" if time is None else f"at t = {time:.6g} s"
-        text = f"FMU '{instance}': {call} returned fmi2{label} {when}"
+        prefix = "fmi3" if call.startswith("fmi3") else "fmi2"  # the status type of the call's FMI version
+        text = f"FMU '{instance}': {call} returned {prefix}{label} {when}"
         if self.messages:
             text += "\n  FMU log:\n" + "\n".join(f"    {m}" for m in self.messages)
         else:

@@ -310,6 +310,7 @@ time: only {n_modes} is accepted). instantiationToken <code>{e(guid)}</code>.</p
     page = re.sub(r"<p>FMI 2\.0 co-simulation FMU built by.*?</p>", lambda m: built, page, count=1, flags=re.S)
     page = page.replace("an FMI 2.0 importer", "an FMI 3.0 importer")
     page = page.replace("fmi2Error naming the variable", "fmi3Error naming the variable")
+    page = page.replace("pipe-cosim build --native --set", "pipe-cosim build --fmi3 --set")
     behaviour = f"""<h2>Behaviour</h2>
 <ul>
 <li>Co-simulation without event mode (hasEventMode = false): Instantiated, optionally ConfigurationMode (to set
@@ -353,6 +354,9 @@ def build_fmi3_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None 
     cc = find_compiler(compiler)
     source_root = Path(source_root or default_source_root())
     slave, ports, fixed = native_ports(model, n_modes, settings)
+    for p in ports:  # the compiled-in parameters' texts name this build's option
+        p.accepted = getattr(p, "accepted", p.range_text()).replace("build --native --set", "build --fmi3 --set")
+        p.description = p.description.replace("build --native --set", "build --fmi3 --set")
     code = next((p for p in ports if p.name == "fmu_code"), None)
     if code is not None:
         code.start = f"pipe-cosim {PROJECT_VERSION} native C FMI 3.0"
