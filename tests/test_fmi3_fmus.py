@@ -366,3 +366,28 @@ def test_an_element_of_an_array_parameter_is_set_by_its_fmi2_name(fmi3):
         assert inst.get_value("K_D[3]") == before[2]
     finally:
         inst.close()
+
+
+def test_int64_enumerations_booleans_strings_uint64_and_debug_logging(fmi3):
+    inst = FMU3Instance(fmi3["RotatingPipe"], "p", logging=False)
+    try:
+        assert inst.variables["spinup_profile"].fmi3_type == "Enumeration"  # accessed with fmi3Get/SetInt64
+        inst.set_values({"spinup_profile": "constant", "piezo_stiffness": False})
+        assert inst.get_value("spinup_profile") == 3 and inst.get_value("piezo_stiffness") is False
+        with pytest.raises(FMUCallError, match=r"fmi3SetInt64: parameter 'spinup_profile' = 5 is not accepted; "
+                                               r"accepted: 1 \(smooth\), 2 \(ramp\), 3 \(constant\), 4 \(input\)"):
+            inst.call("fmi3SetInt64", (ctypes.c_uint * 1)(inst.variable("spinup_profile").value_reference), 1,
+                      (ctypes.c_int64 * 1)(5), 1)
+        assert inst.get_value("fmu_code").endswith("native C FMI 3.0")
+        assert (inst.get_value("n_modes"), inst.get_value("n_channels")) == (3, 2)
+        with pytest.raises(FMUCallError, match="no Float64 variable has valueReference"):  # an Int64 one
+            inst.call("fmi3GetFloat64", (ctypes.c_uint * 1)(inst.variable("spinup_profile").value_reference), 1,
+                      (ctypes.c_double * 1)(), 1)
+        assert inst.take_messages() == []
+        inst.call("fmi3SetDebugLogging", True, 0, None)  # every category on
+        inst.setup_experiment(0.0)
+        inst.enter_initialization_mode()
+        with pytest.raises(FMUCallError, match="category 'logNothing' is not accepted"):
+            inst.call("fmi3SetDebugLogging", True, 1, (ctypes.c_char_p * 1)(b"logNothing"))
+    finally:
+        inst.close()
