@@ -391,3 +391,19 @@ def test_int64_enumerations_booleans_strings_uint64_and_debug_logging(fmi3):
             inst.call("fmi3SetDebugLogging", True, 1, (ctypes.c_char_p * 1)(b"logNothing"))
     finally:
         inst.close()
+
+
+# -- command line ---------------------------------------------------------------------------------------------
+def test_build_fmi3_and_run_with_plant_option(fmi3, tmp_path, capsys):
+    from harness.cli import main
+
+    assert main(["build", "--fmi3", "--model", "PassiveController", "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert "fmi3/PassiveController.fmu" in out and "FMI 3.0, native C" in out and "validate_fmu: no problems" in out
+    assert sorted(p.name for p in (tmp_path / "d").rglob("*.fmu")) == ["PassiveController.fmu"]
+    status = main(["run", "appendix-w1-u0.5-ar", "--plant", str(fmi3["RotatingPipe"]), "--fmu-dir",
+                   str(fmi3["RotatingPipe"].parent), "--stop", "0.2", "--out", str(tmp_path / "r"), "--jobs", "1",
+                   "--no-figures", "--no-progress"])
+    assert status == 0, capsys.readouterr()
+    header = (tmp_path / "r" / "appendix-w1-u0.5-ar" / "timeseries.csv").read_text().splitlines()[0]
+    assert "q1[1]" in header and "v_a[2]" in header  # the 3.0 plant recorded by its elements' names
