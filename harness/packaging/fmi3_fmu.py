@@ -469,7 +469,7 @@ def run_fmi3_build(args, required: bool) -> int:
         from harness.packaging.ssp import write_ssp
 
         try:
-            ssp = write_ssp(args.out, fmus="fmi3")
+            ssp = write_ssp(out, fmu_dir=out)  # dist/fmi3/PipeControlSystem.ssp, as dist/native/ has its own
         except HarnessError as exc:
             print(f"pipe-cosim build: error: writing the FMI 3.0 SSP failed: {exc}", file=sys.stderr)
             return 2
