@@ -407,3 +407,15 @@ def test_build_fmi3_and_run_with_plant_option(fmi3, tmp_path, capsys):
     assert status == 0, capsys.readouterr()
     header = (tmp_path / "r" / "appendix-w1-u0.5-ar" / "timeseries.csv").read_text().splitlines()[0]
     assert "q1[1]" in header and "v_a[2]" in header  # the 3.0 plant recorded by its elements' names
+
+
+@pytest.mark.parametrize("model", ["RotatingPipe", "AdaptiveRobustController"])
+def test_random_fmi3_call_sequences_never_crash(fmi3, model):
+    """3000 random FMI 3.0 calls (wrong nValues, types and modes, corrupted state bytes) in a child process."""
+    import sys
+
+    script = Path(__file__).with_name("fmi3_fuzz.py")
+    proc = subprocess.run([sys.executable, str(script), str(fmi3[model]), "7", "3000"], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "no other status, no crash" in proc.stdout
