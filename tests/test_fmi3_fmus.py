@@ -301,36 +301,44 @@ def _host_run(cmd, env):
 
 
 PLANT_CASE = dict(steps=300, h=1e-3, inputs={"v_a": [40.0, -25.0], "omega": [2.0]}, output="q2")
+HOST_CASES = {"RotatingPipe": PLANT_CASE}
+for _ctl in ("AdaptiveRobustController", "PDController", "PassiveController"):
+    HOST_CASES[_ctl] = dict(steps=50, h=1e-3, inputs={"q2": [2e-3, -1e-4, 0.0], "q2_dot": [1e-2, 0.0, 0.0]},
+                            output="v_a")
 
 
-def _plant_args(fmu):
+def _host_args(fmu, case=PLANT_CASE):
     inst = FMU3Instance(fmu, "vrs")
     try:
         vr = lambda n: inst.variable(n).value_reference  # noqa: E731
-        args = [inst.md.instantiationToken, str(PLANT_CASE["steps"]), repr(PLANT_CASE["h"]),
-                str(vr(PLANT_CASE["output"])), str(inst.arrays[PLANT_CASE["output"]].size)]
-        return args + [f"{vr(n)}=" + ",".join(map(repr, v)) for n, v in PLANT_CASE["inputs"].items()]
+        args = [inst.md.instantiationToken, str(case["steps"]), repr(case["h"]), str(vr(case["output"])),
+                str(inst.arrays[case["output"]].size)]
+        return args + [f"{vr(n)}=" + ",".join(map(repr, v)) for n, v in case["inputs"].items()]
     finally:
         inst.close()
 
 
-def test_plant_in_a_c_importer_without_python_equals_fmpy(fmi3, tmp_path):
+@pytest.mark.parametrize("model", MODELS)
+def test_each_fmu_in_a_c_importer_without_python_equals_fmpy(fmi3, tmp_path, model):
     from native_support import clean_env
 
+    case = HOST_CASES[model]
     host = _host(tmp_path, shutil.which("cc") or "gcc", "fmi3_host")
-    with zipfile.ZipFile(fmi3["RotatingPipe"]) as z:
-        so = tmp_path / "RotatingPipe.so"
-        so.write_bytes(z.read("binaries/x86_64-linux/RotatingPipe.so"))
-    got = _host_run([str(host), str(so), *_plant_args(fmi3["RotatingPipe"])], clean_env())
-    inst = _initialised(fmi3["RotatingPipe"], values={"v_a": [40.0, -25.0], "omega": 2.0})
+    with zipfile.ZipFile(fmi3[model]) as z:
+        so = tmp_path / f"{model}.so"
+        so.write_bytes(z.read(f"binaries/x86_64-linux/{model}.so"))
+    got = _host_run([str(host), str(so), *_host_args(fmi3[model], case)], clean_env())
+    values = {n: (v if len(v) > 1 else v[0]) for n, v in case["inputs"].items()}
+    inst = _initialised(fmi3[model], values=values)
     try:
         expected = []
-        for k in range(PLANT_CASE["steps"]):
-            inst.do_step(k * PLANT_CASE["h"], PLANT_CASE["h"])
-            expected += inst.get_value("q2")
+        for k in range(case["steps"]):
+            inst.do_step(k * case["h"], case["h"])
+            expected += inst.get_value(case["output"])
     finally:
         inst.close()
-    assert got == expected and max(map(abs, got)) > 0  # the same binary, the same calls: bit for bit
+    assert got == expected  # the same binary, the same calls: bit for bit
+    assert max(map(abs, got)) > 0 or model == "PassiveController"
 
 
 @pytest.mark.skipif(not (MINGW and WINE), reason="the win64 check needs mingw-w64 and wine (apt-get install "
@@ -342,7 +350,7 @@ def test_win64_binary_under_wine_equals_linux64(fmi3, tmp_path):
     with zipfile.ZipFile(fmi3["RotatingPipe"]) as z:
         z.extractall(tmp_path / "fmu")
     binaries = tmp_path / "fmu" / "binaries"
-    args = _plant_args(fmi3["RotatingPipe"])
+    args = _host_args(fmi3["RotatingPipe"])
     expected = _host_run([str(linux), str(binaries / "x86_64-linux" / "RotatingPipe.so"), *args], clean_env())
     env = clean_env(WINEDEBUG="-all", WINEPREFIX=os.environ.get("WINEPREFIX", str(Path.home() / ".wine")))
     dll = binaries / "x86_64-windows" / "RotatingPipe.dll"
