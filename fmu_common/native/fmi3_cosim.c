@@ -789,6 +789,10 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance_, const fmi3ValueRefer
     UNSUPPORTED("fmi3GetAdjointDerivative: not supported (providesAdjointDerivatives = false)")
 }
 
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter" /* the clock functions' arrays: there are no clocks */
+#endif
 #define NO_CLOCKS(NAME, ...)                                                                      \
     fmi3Status NAME(fmi3Instance instance_, const fmi3ValueReference valueReferences[],           \
                     size_t nValueReferences, __VA_ARGS__)                                         \
@@ -804,6 +808,9 @@ NO_CLOCKS(fmi3SetIntervalDecimal, const fmi3Float64 intervals[])
 NO_CLOCKS(fmi3SetIntervalFraction, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
 NO_CLOCKS(fmi3SetShiftDecimal, const fmi3Float64 shifts[])
 NO_CLOCKS(fmi3SetShiftFraction, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance_)
 {
