@@ -427,3 +427,32 @@ def test_random_fmi3_call_sequences_never_crash(fmi3, model):
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "no other status, no crash" in proc.stdout
+
+
+def test_a_partial_array_transfer_keeps_the_other_elements(fmi3, native):
+    """v_a[2] alone from a 2.0 source into a 3.0 plant: the array is read, one element changed, written whole."""
+    plant = _initialised(fmi3["RotatingPipe"])
+    try:
+        plant.set_values({"v_a": [7.0, 0.0]})
+        dst, _ = plant.buffer(["v_a[2]"])
+        values = (ctypes.c_double * 1)(-3.0)  # what a 2.0 FMU's buffer of one Real holds
+        plant.setter(dst, values)()
+        assert plant.get_value("v_a") == [7.0, -3.0]
+        src, out = plant.buffer(["q2[3]", "tip_lateral", "q1[1]"])  # gathered from two arrays and a scalar
+        plant.do_step(0.0, 1e-3)
+        plant.getter(src, out)()
+        assert list(out) == [plant.get_value("q2")[2], plant.get_value("tip_lateral"), plant.get_value("q1")[0]]
+    finally:
+        plant.close()
+
+
+def test_other_mode_counts_build_with_their_own_structural_parameter(tmp_path):
+    path = build_fmi3_fmus(tmp_path, 2, ["PassiveController"], win64=False)[0]
+    assert validate_fmi3(path) == []
+    inst = FMU3Instance(path, "p")
+    try:
+        assert inst.get_value("n_modes") == 2 and inst.arrays["q2_dot"].size == 2
+        with pytest.raises(FMUCallError, match="structural parameter 'n_modes' = 3 is not accepted; accepted: 2 only"):
+            inst.set_values({"n_modes": 3})
+    finally:
+        inst.close()
