@@ -456,3 +456,17 @@ def test_other_mode_counts_build_with_their_own_structural_parameter(tmp_path):
             inst.set_values({"n_modes": 3})
     finally:
         inst.close()
+
+
+def test_a_buffer_over_several_fmi3_types_reads_and_writes_each_with_its_call(fmi3):
+    inst = FMU3Instance(fmi3["RotatingPipe"], "p")
+    try:
+        names = ["spinup_profile", "n_channels", "flow_profile"]  # Int64 (enumerations) and UInt64 in one buffer
+        plan, values = inst.buffer(names, "Integer")
+        inst.get_into(plan, values, "Integer")
+        assert list(values) == [1, 2, 1]
+        dst, _ = inst.buffer(["spinup_profile", "n_modes"], "Integer")  # Int64 and the UInt64 structural parameter
+        inst.set_from(dst, (ctypes.c_int * 2)(3, 3), "Integer")
+        assert (inst.get_value("spinup_profile"), inst.get_value("n_modes")) == (3, 3)
+    finally:
+        inst.close()

@@ -618,8 +618,9 @@ def child_main(argv) -> int:
                 status, detail = grade(cid, "error", ex.forbidden_made), str(exc)
             except Exception as exc:  # an FMPy/ctypes failure: still a finding about this FMU
                 status, detail = grade(cid, "error", ex.forbidden_made), f"{type(exc).__name__}: {exc}"
-            if ex.fmi3:  # the texts name the FMI 3.0 functions and statuses
-                detail = detail.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
+            if ex.fmi3:  # the texts name the FMI 3.0 functions and statuses (the grading rests on the same rules)
+                detail = detail.replace("fmi2", "fmi3").replace("FMUstate", "FMUState") \
+                    .replace("FMI 2.0.4 forbids", "FMI 3.0 forbids")
             emit(id=cid, event="result", status=status, detail=detail)
     return 0
 

@@ -154,6 +154,21 @@ class _Plan:
         return self.whole and getattr(values, "_type_", None) is self.ctype and len(values) == self.n_values
 
 
+class _MultiPlan:
+    """A buffer whose names are of several FMI 3.0 types (Float32 and Float64 outputs, Int8 .. UInt64): one
+    ``_Plan`` per type, and per name the plan and the position in it."""
+
+    def __init__(self, inst: "FMU3Instance", names, fmi_type: str):
+        self.names = list(names)
+        by_type: dict[str, list[str]] = {}
+        for n in self.names:
+            by_type.setdefault(inst.variable(n).fmi3_type, []).append(n)
+        self.plans = [_Plan(inst, members, fmi_type) for members in by_type.values()]
+        where = {n: (k, plan.positions[j]) for k, plan in enumerate(self.plans) for j, n in enumerate(plan.names)}
+        self.positions = [where[n] for n in self.names]
+        self.whole = False
+
+
 class FMU3Instance(FMUInstance):
     """An instantiated FMI 3.0 co-simulation FMU with a flat view of its variables (arrays as elements)."""
 
@@ -207,11 +222,13 @@ class FMU3Instance(FMUInstance):
             raise HarnessError(f"FMU '{self.name}' ({self.model_name}) has no variable {name!r}")
         return v
 
-    def _plan(self, names, fmi_type: str = "Real") -> _Plan:
+    def _plan(self, names, fmi_type: str = "Real"):
         key = (tuple(names), fmi_type)
         plan = self._plans.get(key)
         if plan is None:
-            plan = self._plans[key] = _Plan(self, [e for n in names for e in self._elements(n)], fmi_type)
+            flat = [e for n in names for e in self._elements(n)]
+            cls = _Plan if len({self.variable(e).fmi3_type for e in flat}) <= 1 else _MultiPlan
+            plan = self._plans[key] = cls(self, flat, fmi_type)
         return plan
 
     def _elements(self, name: str) -> list[str]:
@@ -268,6 +285,16 @@ class FMU3Instance(FMUInstance):
         self.setter(plan, values, fmi_type)()
 
     def getter(self, plan, values, fmi_type: str = "Real"):
+        if isinstance(plan, _MultiPlan):
+            gets = [self.bind(p.get_name, p.vrs, len(p.vrs), p.stage, p.n_values) for p in plan.plans]
+            stages, where = [p.stage for p in plan.plans], plan.positions
+
+            def gather_all():
+                for get_one in gets:
+                    get_one()
+                for i, (k, pos) in enumerate(where):
+                    values[i] = stages[k][pos]
+            return gather_all
         get = self.bind(plan.get_name, plan.vrs, len(plan.vrs), plan.stage, plan.n_values)
         if values is plan.stage:
             return get
@@ -280,6 +307,19 @@ class FMU3Instance(FMUInstance):
         return gather
 
     def setter(self, plan, values, fmi_type: str = "Real"):
+        if isinstance(plan, _MultiPlan):
+            parts = []
+            for k, p in enumerate(plan.plans):
+                mine = [i for i, (j, _) in enumerate(plan.positions) if j == k]
+                view = (_BUFFER_CTYPE.get(fmi_type, ctypes.c_double) * len(mine))()
+                parts.append((mine, view, self.setter(p, view, fmi_type)))
+
+            def scatter_all():
+                for mine, view, put_one in parts:
+                    for j, i in enumerate(mine):
+                        view[j] = values[i]
+                    put_one()
+            return scatter_all
         if plan.direct(values):
             return self.bind(plan.set_name, plan.vrs, len(plan.vrs), values, plan.n_values)
         put = self.bind(plan.set_name, plan.vrs, len(plan.vrs), plan.stage, plan.n_values)
