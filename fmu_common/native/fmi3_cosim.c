@@ -23,6 +23,9 @@
  * Float32/Int8/.../Binary variables, derivatives) returns fmi3Error with the reason.
  *
  * fmu_repr is this file's copy of fmi2_cosim.c's (a binary links one layer, never both).
+ *
+ * One cohesive thing, the FMI 3.0 API (every function of fmi3Functions.h, since importers such as FMPy load them
+ * all), hence over 500 lines.
  */
 #include <math.h>
 #include <stdarg.h>
