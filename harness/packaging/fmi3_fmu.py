@@ -464,17 +464,6 @@ def run_fmi3_build(args, required: bool) -> int:
         print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
         return 2
     status = 0
-    if {"RotatingPipe", "AdaptiveRobustController"} <= {p.stem for p in paths}:
-        from harness.errors import HarnessError
-        from harness.packaging.ssp import write_ssp
-
-        try:
-            ssp = write_ssp(out, fmu_dir=out)  # dist/fmi3/PipeControlSystem.ssp, as dist/native/ has its own
-        except HarnessError as exc:
-            print(f"pipe-cosim build: error: writing the FMI 3.0 SSP failed: {exc}", file=sys.stderr)
-            return 2
-        print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 over the FMI 3.0 FMUs (pipe-cosim run --system "
-              f"{ssp})")
     for path in paths:
         problems = validate_fmi3(path)
         binaries = sorted(n.split("/")[1] for n in zipfile.ZipFile(path).namelist() if n.startswith("binaries/")
@@ -484,4 +473,15 @@ def run_fmi3_build(args, required: bool) -> int:
         for p in problems:
             print(f"    {p}")
             status = 1
+    if {"RotatingPipe", "AdaptiveRobustController"} <= {p.stem for p in paths}:
+        from harness.errors import HarnessError
+        from harness.packaging.ssp import write_ssp
+
+        try:
+            ssp = write_ssp(out, fmu_dir=out)  # dist/fmi3/PipeControlSystem.ssp, as dist/native/ has its own
+        except HarnessError as exc:
+            print(f"pipe-cosim build: error: writing the FMI 3.0 SSP failed: {exc}", file=sys.stderr)
+            return 2
+        print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 of the FMI 3.0 pair (pipe-cosim run --system "
+              f"{ssp})")
     return status
