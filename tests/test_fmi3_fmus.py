@@ -470,3 +470,25 @@ def test_a_buffer_over_several_fmi3_types_reads_and_writes_each_with_its_call(fm
         assert (inst.get_value("spinup_profile"), inst.get_value("n_modes")) == (3, 3)
     finally:
         inst.close()
+
+
+def test_messages_are_the_native_fmi2_messages_with_the_fmi3_call_names(fmi3, native):
+    from harness.cosim.fmi import FMUInstance
+
+    texts = []
+    for cls, path in ((FMUInstance, native["RotatingPipe"]), (FMU3Instance, fmi3["RotatingPipe"])):
+        inst = cls(path, "p")
+        try:
+            inst.setup_experiment(0.0)
+            inst.enter_initialization_mode()
+            got = []
+            for name, value in (("U", -1.0), ("omega", float("nan")), ("v_a[1]", 1e9), ("L", 2.0)):
+                with pytest.raises(FMUCallError) as err:
+                    inst.set_values({name: value})
+                got.append(next(m for m in err.value.messages if "logStatusError" in m))
+            texts.append(got)
+        finally:
+            inst.close()
+    two, three = texts
+    assert [t.replace("fmi2SetReal", "fmi3SetFloat64").replace("--native", "--fmi3") for t in two] == three
+    assert "parameter 'U' = -1.0 m/s is not accepted; accepted: a finite number in [0, inf) m/s" in three[0]
