@@ -25,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     from harness.check.command import add_check_arguments
 
     check = sub.add_parser("check", help="load and exercise FMI 2.0 co-simulation FMUs in child processes: "
-                                         "a pass/fail line per check")
+                                         "a PASS/FAIL/WARN line per check (--strict fails warnings)")
     add_check_arguments(check)
     from harness.sweep.command import add_sweep_arguments
 
@@ -43,9 +43,9 @@ def main(argv=None) -> int:
 
         return run_modes(args)
     if args.command == "build":
-        from harness.packaging.build import run_build
+        from harness.packaging.command import run_build_command
 
-        return run_build(args)
+        return run_build_command(args)
     if args.command == "run":
         from harness.studies.run import run_command
 

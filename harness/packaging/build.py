@@ -21,7 +21,9 @@ must differ from what pythonfmu writes:
    same ``Port`` list the slave uses at run time.
 
 The FMU also carries ``resources/requirements.txt`` and ``documentation/index.html`` (ports, parameters,
-units, defaults, sources).
+units, defaults, sources). The plant FMU carries the compiled plant kernel (fmu_plant/kernel, built with
+the same C compiler) next to its binding, and the kernel's C sources; it loads the library through ctypes
+and falls back to compiling the sources, then to the numpy model, where the library cannot be loaded.
 
 The model description and documentation page are in ``description``, the status shim in ``shim``, the
 project metadata in ``metadata``.
@@ -40,9 +42,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from harness.packaging.compiler import find_compiler
 from harness.packaging.description import MODEL_OPTIONS, documentation_page, extend_model_description
-from harness.packaging.metadata import BUNDLED_TOPS, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
-from harness.packaging.shim import INNER_LIBRARY, compile_status_shim
+from harness.packaging.metadata import BUNDLED_TOPS, PROJECT_VERSION, PYTHON_REQUIREMENT, REQUIREMENTS, BuildError
+from harness.packaging.shim import INNER_LIBRARY, StatusShim, compile_status_shim
 
 
 @dataclass(frozen=True)
@@ -88,12 +91,23 @@ def _collect(source_root: Path, packages) -> dict[str, bytes]:
             rel = f.relative_to(source_root)
             if "__pycache__" in rel.parts or not f.is_file():
                 continue
-            if f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data"):
+            if (f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data")
+                    or (f.suffix in (".c", ".h") and f.parent.name == "kernel")):
                 files[rel.as_posix()] = f.read_bytes()
+    if "fmu_common/__init__.py" in files:  # the FMU reports the version it was built from
+        files["fmu_common/__init__.py"] = freeze_version(files["fmu_common/__init__.py"].decode("utf-8")).encode("utf-8")
     pfmu = _pythonfmu_dir()
     for f in sorted(pfmu.glob("*.py")):  # pythonfmu's Python package, as pythonfmu's builder bundles it
         files[f"pythonfmu/{f.name}"] = f.read_bytes()
     return files
+
+
+def freeze_version(source: str) -> str:
+    """``fmu_common/__init__.py`` with ``VERSION`` as the literal version of this build."""
+    line = "VERSION = _version()\n"
+    if source.count(line) != 1:
+        raise BuildError("fmu_common/__init__.py: expected one line 'VERSION = _version()' to write the version into")
+    return source.replace(line, f"VERSION = {PROJECT_VERSION!r}  # written by pipe-cosim build\n")
 
 
 def rewrite_imports(source: str, package: str, tops=BUNDLED_TOPS) -> str:
@@ -172,12 +186,15 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: Path | None = None, basis: str = "auto") -> Path:
-    """Build one FMU into out_dir/<model>.fmu and return its path (``basis`` resolved: auto -> patch)."""
+              shim: StatusShim | None = None, kernel: Path | None = None, basis: str = "auto") -> Path:
+    """Build one FMU into out_dir/<model>.fmu and return its path (``kernel``: the compiled plant kernel,
+    bundled into the plant FMU; ``basis`` resolved: auto -> patch)."""
     spec = MODELS[model]
     basis = _resolved_basis(basis)
     source_root = Path(source_root or default_source_root())
     files = _collect(source_root, spec.packages)
+    if kernel is not None and model == "RotatingPipe":
+        files[f"fmu_plant/kernel/{kernel.name}"] = kernel.read_bytes()
     digest = hashlib.sha256(f"{model}|n={n_modes}|basis={basis}|shim={shim is not None}|v1".encode())
     for rel, content in sorted(files.items()):
         digest.update(rel.encode() + b"\0" + hashlib.sha256(content).digest())
@@ -212,7 +229,8 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
         extend_model_description(xml, instance.ports, type(instance).description)
         ET.indent(xml)
         md = ET.tostring(xml, encoding="UTF-8", xml_declaration=True)
-        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid, shim is not None)
+        doc = documentation_page(model, instance, instance.ports, n_modes, tag, guid,
+                                 shim.runtime if shim else None)
 
         binaries = _pythonfmu_dir() / "resources" / "binaries"
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -226,7 +244,7 @@ def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | N
                     z.write(f, "resources/" + f.relative_to(resources).as_posix())
             linux = binaries / "linux64" / INNER_LIBRARY
             if shim is not None:
-                z.write(shim, f"binaries/linux64/{model}.so")
+                z.write(shim.path, f"binaries/linux64/{model}.so")
                 z.write(linux, f"binaries/linux64/{INNER_LIBRARY}")
             elif linux.is_file():
                 z.write(linux, f"binaries/linux64/{model}.so")
@@ -265,7 +283,27 @@ def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, 
         shim = compile_status_shim(Path(tmp), compiler)
         if set(names) & GAIN_MODELS:
             _check_gains(n_modes, basis)
-        return [build_fmu(m, out_dir, n_modes, source_root, shim, basis) for m in names]
+        kernel = compile_kernel(Path(tmp), compiler) if "RotatingPipe" in names else None
+        return [build_fmu(m, out_dir, n_modes, source_root, shim, kernel, basis) for m in names]
+
+
+def compile_kernel(out_dir: Path, compiler: str | None = None) -> Path | None:
+    """The plant kernel compiled into out_dir (fmu_plant/kernel) with the build's compiler (``find_compiler``),
+    or None with a note if it cannot be built (the plant FMU then compiles it where it runs, or runs numpy)."""
+    from fmu_plant.kernel import binding
+
+    cc = find_compiler(compiler)
+    if cc is None:
+        print("pipe-cosim build: note: no C compiler: the plant FMU gets no compiled kernel (it compiles the "
+              "bundled kernel sources where it runs if a compiler is there, else runs the numpy model)",
+              file=sys.stderr)
+        return None
+    try:
+        return binding.compile_library(out_dir, cc=cc)
+    except binding.KernelUnavailable as exc:
+        print(f"pipe-cosim build: note: the plant FMU gets no compiled kernel (it will run the numpy model): {exc}",
+              file=sys.stderr)
+        return None
 
 
 def _validate(path: Path) -> list[str]:
@@ -345,4 +383,15 @@ def add_build_arguments(parser) -> None:
     parser.add_argument("--out", default="dist", metavar="DIR", help="output directory (default dist/)")
     parser.add_argument("--model", action="append", choices=list(MODELS), metavar="NAME",
                         help="build only this FMU (repeatable): " + ", ".join(MODELS))
-    parser.add_argument("--cc", default=None, metavar="CC", help="C compiler for the FMI status shim (default: cc)")
+    parser.add_argument("--cc", default=None, metavar="CC",
+                        help="C compiler for the compiled parts and the native FMUs (default: $CC, else cc or gcc on PATH)")
+    parser.add_argument("--native", action="store_true",
+                        help="build only the native FMUs (plain C, no Python at run time) into OUT/native/; "
+                             "without it they are built after the Python FMUs when a C compiler is found")
+    parser.add_argument("--fmi3", action="store_true",
+                        help="build only the FMI 3.0 co-simulation FMUs (plain C, arrays, n_modes a structural "
+                             "parameter) into OUT/fmi3/; without it they are built after the native ones when a C "
+                             "compiler is found (with --native: both)")
+    parser.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
+                        help="with --native: build the native FMUs with this parameter value compiled in "
+                             "(geometry, materials, patch) or as the default (repeatable)")

@@ -12,14 +12,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.cosim.fmi import FMUInstance
+from harness.cosim.fmi3 import open_fmu
 from harness.cosim.master import ALGORITHMS, MasterAlgorithm
 from harness.cosim.recorder import Recorder
 from harness.cosim.ssp import load_ssp
 from harness.cosim.system import System
+from harness.cosim.tables import TableInputs
 from harness.errors import FMUCallError, HarnessError, ScenarioError
 from harness.studies import metrics as metrics_mod
-from harness.studies.scenarios import Scenario, load
+from harness.studies.scenarios import Scenario, load, open_inputs
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
 
@@ -78,6 +79,14 @@ def _rebuild_if_stale(model: str, path: Path) -> None:
         return
     from fmpy import read_model_description
 
+    described = read_model_description(str(path))
+    fmi3 = described.fmiVersion.startswith("3.")
+    if fmi3 or "--native" in (described.generationTool or ""):  # a native or FMI 3.0 FMU: never replace it
+        print(f"pipe-cosim run: note: {path} ({'FMI 3.0' if fmi3 else 'native'}) is older than the sources under "
+              f"{root}; rebuild it with pipe-cosim build {'--fmi3' if fmi3 else '--native'} if they changed what it "
+              "computes", file=sys.stderr)
+        return
+
     try:
         md = read_model_description(str(path))
         n_modes = int(next(v.start for v in md.modelVariables if v.name == "n_modes"))
@@ -112,15 +121,33 @@ def run_scenario(scenario: Scenario, plant_fmu: Path, controller_fmu: Path, out_
     try:
         components = ssp.components if ssp is not None else [("plant", plant_fmu), ("controller", controller_fmu)]
         for name, path in components:
-            instances.append(FMUInstance(path, name))
+            instances.append(open_fmu(path, name))
         plant = next(inst for inst in instances if inst.name == (ssp.plant if ssp is not None else "plant"))
-        system = System(instances, connections=ssp.connections if ssp is not None else None,
-                        unconnected=scenario.unconnected)
+        by_name = {inst.name: inst for inst in instances}
+        driven: dict[str, dict] = {}
+        for (name, port), table in scenario.inputs.items():
+            if name not in by_name:
+                raise ScenarioError(f"scenario {scenario.name!r}: inputs {name}.{port}: no FMU {name!r}; accepted: "
+                                    + ", ".join(by_name))
+            driven.setdefault(name, {})[port] = table
+        tables = [TableInputs(by_name[name], t) for name, t in driven.items()]
+        unconnected = {k: list(v) for k, v in scenario.unconnected.items()}
+        for table in tables:  # table-driven inputs are fed, not left at their start values
+            unconnected.setdefault(table.instance.name, []).extend(table.names)
+        system = System(instances, connections=ssp.connections if ssp is not None else None)
+        fed = {(c.target, c.input) for c in system.connections} | {(t.instance.name, n) for t in tables for n in t.names}
+        system.unconnected = {k: set(v) for k, v in open_inputs(unconnected, plant, fed).items()}
+        for table in tables:
+            clash = [c for c in system.connections if c.target == table.instance.name and c.input in table.names]
+            if clash:
+                c = clash[0]
+                raise ScenarioError(f"scenario {scenario.name!r}: input {c.target}.{c.input} is fed both by "
+                                    f"{c.source}.{c.output} and by a time table")
         system.check()
         values = system.resolve_settings(scenario.settings(), strict=True)
         for inst, vals in system.resolve_settings(list(settings), strict=strict).items():
             values[inst].update(vals)
-        master = MasterAlgorithm(system, scenario.step, scenario.master)
+        master = MasterAlgorithm(system, scenario.step, scenario.master, tables=tables)
         n_out = int(round(scenario.stop_time / scenario.output_interval)) + 2
         recorder = Recorder([(plant, plant.names("output") + plant.names("input"))], capacity=n_out)
         master.initialize(values, scenario.stop_time)
@@ -214,9 +241,9 @@ def run_command(args) -> int:
         if args.jobs < 1:
             raise ScenarioError(f"--jobs {args.jobs} is not accepted; accepted: an integer >= 1")
         if getattr(args, "system", None) is not None:
-            if args.names or args.controller:
+            if args.names or args.controller or getattr(args, "plant", None):
                 raise ScenarioError("--system FILE.ssp runs the system of the SSP file; it takes no scenario "
-                                    "names and no --controller")
+                                    "names, no --plant and no --controller")
             ssp = load_ssp(args.system)
             scenarios = {ssp.path.stem: system_scenario(ssp)}
         order = plan_runs(scenarios, args.names)
@@ -285,8 +312,10 @@ def check_run_options(args) -> list[tuple[str, str]]:
 
 
 def with_run_options(s: Scenario, args, controller: bool = True) -> Scenario:
-    """The scenario with --controller (if ``controller``), --master, --step and --stop applied."""
+    """The scenario with --plant, --controller (if ``controller``), --master, --step and --stop applied."""
     changes = {}
+    if getattr(args, "plant", None):
+        changes["plant"] = args.plant
     if args.controller and controller:
         changes["controller"] = args.controller
     if args.master:
@@ -386,6 +415,9 @@ def add_run_arguments(parser) -> None:
                         help="scenarios file (default: the shipped harness/data/scenarios.json)")
     parser.add_argument("--controller", default=None, metavar="NAME|PATH.fmu",
                         help="controller FMU for the named scenarios: a model name in the FMU folder or a .fmu path")
+    parser.add_argument("--plant", default=None, metavar="NAME|PATH.fmu",
+                        help="plant FMU for every run (twins included): a model name in the FMU folder or a .fmu "
+                             "path, FMI 2.0 or 3.0 (e.g. dist/fmi3/RotatingPipe.fmu)")
     parser.add_argument("--master", default=None, metavar="ALGORITHM",
                         help="master algorithm: jacobi, gauss-seidel or jacobi-delayed (libcosim's fixed-step "
                              "coupling; default: the scenario's, jacobi)")
