@@ -60,6 +60,18 @@ class ControllerSlave(GuardedSlave):
         n, nc = self.n_modes, PipeModel.N_CHANNELS
         inputs = indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n)
         ports = []
+        # first (declared before the arrays they size in the FMI 3.0 build): a full-state controller with gains
+        # says which coordinates they are for
+        if self.nominal:
+            ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
+                              group="Gains", description=(
+                                  f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
+                                  f"nominal actuator matrix are for: {self.basis!r}; the plant's constant basis "
+                                  "must be the same (the harness checks it before time zero)")))
+            ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=self.n_modes,
+                              group="Gains", description=(
+                                  f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
+                                  "the plant's constant n_modes must be the same")))
         for name in inputs:
             coord = name.split("[")[0]
             rate = coord.endswith("_dot")
@@ -85,16 +97,6 @@ class ControllerSlave(GuardedSlave):
                 if p.group == "Nominal plant parameters":
                     p.description = f"Nominal plant: {p.description}"
         ports += self.gain_ports()
-        if self.nominal:  # a full-state controller with gains: say which coordinates they are for
-            ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
-                              group="Gains", description=(
-                                  f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
-                                  f"nominal actuator matrix are for: {self.basis!r}; the plant's constant basis "
-                                  "must be the same (the harness checks it before time zero)")))
-            ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=self.n_modes,
-                              group="Gains", description=(
-                                  f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
-                                  "the plant's constant n_modes must be the same")))
         return ports
 
     def gain_ports(self) -> list[Port]:

@@ -221,7 +221,7 @@ def test_fmi3_pair_and_mixed_pairs_equal_the_native_fmi2_pair(fmi3, native, case
         runs[label] = result.series
     ref = runs["2.0"]
     peak = np.max(np.abs(ref["tip_lateral"]))
-    assert peak > 1e-4
+    assert peak > 1e-6  # the controlled seed-appendix case holds the tip to ~10 um in 2 s
     for label, series in runs.items():
         assert set(series) == set(ref), label  # the recorder sees the same flat names
         dev = np.max(np.abs(series["tip_lateral"] - ref["tip_lateral"])) / peak

@@ -94,9 +94,10 @@ def test_hub_torque_in_every_profile_and_before_the_first_step(plant):
     plant.fmu.enterInitializationMode()
     plant.set(spinup_profile=2, t_spinup=1.0, omega=2.0, U=0.0)  # ramp: Omega_dot = 2 from t = 0
     # at rest the pipe carries no bending moment, so the hub's torque starts near zero (the points do not
-    # accelerate yet: only the trial functions' share of the rigid rotation field is resisted)
+    # accelerate yet: only the trial functions' share of the rigid rotation field is resisted); "near": under 2 % of
+    # the rigid pipe's I Omega_dot (about 1.36 kg m^2 x 2 rad/s^2 = 2.7 N m), a share that depends on the basis
     t0 = plant.get("hub_torque")
-    assert math.isfinite(t0) and abs(t0) < 0.01
+    assert math.isfinite(t0) and abs(t0) < 0.05
     plant.fmu.exitInitializationMode()
     h = 2.5e-3
     torques = [t0]

@@ -51,7 +51,7 @@ def test_native_plant_and_loop_follow_the_python_pair(native, python_fmus, case)
     plant_only = _run(scenario, native["RotatingPipe"], python_fmus[controller])
     loop = _run(scenario, native["RotatingPipe"], native[controller])
     peak = np.max(np.abs(reference["tip_lateral"]))
-    assert peak > 1e-4  # the pipe has moved
+    assert peak > 1e-6  # the pipe has moved (the controlled seed-appendix cases hold it to ~10 um in 2 s)
     v_max = 200.0
     for label, series in (("native plant", plant_only), ("native plant + native controller", loop)):
         assert len(series["time"]) == len(reference["time"])

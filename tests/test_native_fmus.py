@@ -133,8 +133,10 @@ def test_same_variables_as_the_python_fmu(native, python_fmus, model):
     assert [(o.variable.name, [d.name for d in o.dependencies]) for o in nat.outputs] == \
         [(o.variable.name, [d.name for d in o.dependencies]) for o in py.outputs]
     if model in ("AdaptiveRobustController", "PDController"):
-        assert set(fixed) == {"L", "r_out", "r_in", "piezo_x0", "piezo_length", "piezo_width", "piezo_thickness",
-                              "piezo_e31"}
+        # the nominal structure the patch-basis K_pea is computed for; piezo_stiffness stays settable (two compiled)
+        assert set(fixed) == {"L", "r_out", "r_in", "EI", "rho", "rho_fluid", "m_tip", "piezo_x0", "piezo_length",
+                              "piezo_width", "piezo_thickness", "piezo_E", "piezo_rho", "piezo_e31"}
+        assert "piezo_stiffness" not in fixed
     if model == "RotatingPipe":
         assert {"U", "omega", "t_spinup", "v_max", "damping_beta"}.isdisjoint(fixed) and "L" in fixed
 
@@ -166,7 +168,8 @@ def _drive(fmu: Path, steps: int = 400, **parameters) -> np.ndarray:
 
 @pytest.mark.parametrize("model", CONTROLLERS)
 def test_controller_voltages_equal_the_python_law(native, python_fmus, model):
-    for parameters in ({}, {"v_max": 1e4} if model != "PassiveController" else {}):  # saturated, unsaturated
+    cases = ({}, {"v_max": 1e4}, {"v_max": 1e4, "piezo_stiffness": False}) if model != "PassiveController" else ({},)
+    for parameters in cases:  # saturated, unsaturated, and the other compiled K_pea (patch basis of the bare patch)
         py, nat = _drive(python_fmus[model], **parameters), _drive(native[model], **parameters)
         scale = max(1.0, np.max(np.abs(py)))
         assert np.max(np.abs(py - nat)) <= 1e-12 * scale

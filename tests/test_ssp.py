@@ -202,13 +202,13 @@ def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file
     ref = _harness(ssp_file, stop, "jacobi-delayed", tmp_path)
     np.testing.assert_allclose(lc["time"], ref["time"][1:], rtol=0, atol=1e-15)
     scale = np.max(np.abs(ref["tip_lateral"]))
-    assert scale > 1e-5  # the spin-up has deflected the tip
+    assert scale > 1e-6  # the spin-up has deflected the tip (the controlled seed-appendix case: ~6 um in 0.5 s)
     for name in ("tip_lateral", "tip_axial"):
         assert np.max(np.abs(lc[name] - ref[name][1:])) <= 1e-12 * np.max(np.abs(ref[name]))
     # the harness's Jacobi feeds the controller's v_a(q(t_k)) through in the same step; libcosim one step later
     jac = _harness(ssp_file, stop, "jacobi", tmp_path)
     lag = np.max(np.abs(lc["tip_lateral"] - jac["tip_lateral"][1:])) / scale
-    assert 1e-5 < lag < 1e-2, lag
+    assert 1e-5 < lag < 1e-1, lag  # a few % of the few um the high-gain default loop leaves (gains.json)
 
     # what is left (round-off) is libcosim's time in integer nanoseconds: with its time points
     # (t = n_ns / 1e9, h = t_next - t) the harness's delayed Jacobi is bit-identical to libcosim

@@ -2,9 +2,10 @@
  *
  * The generated model_config.h (harness packaging, from the Python FMU's Port list) gives the variable table
  * VARIABLES, the value-reference arrays VR_q1, VR_q2, VR_q1_dot, VR_q2_dot, VR_v_a, N_MODES, N_CHANNELS and,
- * for the laws that realise a force through the actuator, the pseudo-inverse K_PINV[N_CHANNELS][2 N_MODES]
- * of the nominal actuator matrix, computed at build time by numpy (np.linalg.pinv of
- * fmu_controller.laws.nominal_actuator_matrix) from the nominal plant parameters of the build.
+ * for the laws that realise a force through the actuator, the pseudo-inverses K_PINV_BARE and K_PINV_STIFF
+ * [N_CHANNELS][2 N_MODES] of the nominal actuator matrix without and with the layers' stiffness, computed at
+ * build time by numpy (np.linalg.pinv of fmu_controller.laws.nominal_actuator_matrix, in the build's basis) from
+ * the nominal plant parameters of the build; piezo_stiffness picks one at run time.
  */
 #ifndef PIPECOSIM_CONTROLLER_H
 #define PIPECOSIM_CONTROLLER_H
@@ -33,6 +34,8 @@ static void read_state(const double* values, double* q, double* qd)
 static void write_voltage(double* values, const double* g)
 {
     double v_max = values[VR_v_max];
+    /* the nominal structure's patch-basis K_pea depends on the layers' stiffness: one pseudo-inverse per value */
+    const double (*K_PINV)[NDOF] = values[VR_piezo_stiffness] != 0.0 ? K_PINV_STIFF : K_PINV_BARE;
     for (int c = 0; c < N_CHANNELS; c++) {
         double v = 0.0;
         for (int i = 0; i < NDOF; i++) v += K_PINV[c][i] * g[i];

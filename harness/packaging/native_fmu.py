@@ -41,8 +41,10 @@ from harness.packaging.metadata import AUTHOR, PROJECT_VERSION, BuildError
 #: or they only enter the hub profile / the saturation bound); every other plant parameter is compiled in.
 PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "flow_profile", "v_max", "damping_beta",
                  "piezo_stiffness")  # a kernel data set per value is compiled in (harness/native_plant.py)
-#: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max.
-CONTROLLER_RUNTIME = ("v_max",)
+#: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max and
+#: piezo_stiffness: the patch basis's functions are the modes of the nominal structure, so K_pea differs with and
+#: without the layers' stiffness, and a pseudo-inverse per value is compiled in (as the plant's kernel data).
+CONTROLLER_RUNTIME = ("v_max", "piezo_stiffness")
 
 MODEL_SOURCES = {
     "RotatingPipe": ("fmu_plant/native/rotating_pipe.c",),
@@ -236,8 +238,15 @@ def model_config(model: str, slave, ports, guid: str, n_modes: int) -> str:
     if model in ("AdaptiveRobustController", "PDController"):
         import numpy as np
 
-        K, _ = slave._actuator_matrix()  # the Python FMU's K_pea from the (built) nominal parameters
-        parts += ["#define HAS_K_PINV 1", _matrix("K_PINV", np.linalg.pinv(K).tolist())]
+        from fmu_controller.laws import nominal_actuator_matrix
+        from fmu_plant.fmi.plant import plant_parameters
+
+        # the Python FMU's K_pea from the (built) nominal parameters, in its basis, for either piezo_stiffness
+        params = plant_parameters(slave._values, slave.nominal)
+        parts.append("#define HAS_K_PINV 1")
+        for stiff in (False, True):
+            K = nominal_actuator_matrix(params.replace(piezo_stiffness=stiff), slave.n_modes, slave.basis)
+            parts.append(_matrix(f"K_PINV_{'STIFF' if stiff else 'BARE'}", np.linalg.pinv(K).tolist()))
     if model == "RotatingPipe":
         from harness.packaging.native_plant import plant_config
 
