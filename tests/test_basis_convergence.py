@@ -53,7 +53,8 @@ def test_defaults_against_the_n10_patch_model(configuration):
     for omega, U in CASES:
         p = PlantParameters(omega=omega, U=U, **CONFIGURATIONS[configuration])
         got = lateral(PipeModel(p), omega)
-        ref = lateral(PipeModel(p, 10, "patch"), omega)
+        ref_model = PipeModel(p, 10, "patch")  # small deflection: Newton from rest finds the branch (and is quicker)
+        ref = lateral(ref_model, omega, analysis.static_response(ref_model, omega, 0.0))
         assert ref[2] < 0  # the lag has the sign of the Coriolis load -2 M_f Omega U
         for key, a, b in zip(TOLERANCE, got, ref):
             worst[key] = max(worst[key], abs(a / b - 1.0))
