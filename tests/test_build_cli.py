@@ -18,3 +18,10 @@ def test_unknown_basis(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 2 and "--basis" in res.stderr and "fourier" in res.stderr
     assert "Traceback" not in res.stderr and not list(tmp_path.glob("*.fmu"))
+
+
+def test_native_fmus_only_in_the_default_basis(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "harness", "build", "--basis", "seed", "--native", "--out",
+                          str(tmp_path)], capture_output=True, text=True)
+    assert res.returncode == 2 and "--basis seed" in res.stderr and "'patch' only" in res.stderr
+    assert "Traceback" not in res.stderr and not list(tmp_path.rglob("*.fmu"))
