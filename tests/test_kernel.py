@@ -368,3 +368,36 @@ def test_c_advance_is_the_python_loop_bit_for_bit():
     integ = NewmarkIntegrator(model, backend="c")
     integ.advance(0.5, 7e-3, [30.0, 0.0])
     assert s.t == integ.t and list(s.q[:6]) == integ.q.tolist() and list(s.qdd[:6]) == integ.qdd.tolist()
+
+
+def test_plant_fmu_keeps_its_kernel_when_its_first_folder_is_gone(tmp_path):
+    """An importer may delete an FMU's extraction folder when an instance is freed (the harness does) while the
+    FMU's Python package stays imported for the next instance: the kernel must have been loaded already."""
+    import shutil
+    import warnings
+
+    from harness.cosim.fmi import FMUInstance
+    from harness.packaging.build import build_fmus
+
+    src = tmp_path / "src"  # a copy with its own bundle tag, so no earlier test has imported this package
+    for pkg in ("fmu_common", "fmu_plant", "fmu_controller"):
+        shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    (src / "fmu_plant" / "fmi" / "plant.py").write_text((src / "fmu_plant" / "fmi" / "plant.py").read_text()
+                                                        + "\n# copy for test_kernel\n")
+    (path,) = build_fmus(tmp_path / "fmus", 3, ["RotatingPipe"], source_root=src)
+    first = FMUInstance(path, "first")  # instantiated, never stepped: the kernel was not needed yet
+    folder = Path(first._tmp)
+    first.close()
+    assert not folder.exists()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        second = FMUInstance(path, "second")
+        try:
+            second.setup_experiment(0.0)
+            second.enter_initialization_mode()
+            second.exit_initialization_mode()
+            for k in range(5):
+                second.do_step(k * 1e-3, 1e-3)
+        finally:
+            second.close()
+    assert not [w for w in caught if "kernel unavailable" in str(w.message)], [str(w.message) for w in caught]

@@ -24,6 +24,7 @@ from fmu_common.slave import MAX_SUBSTEPS, GuardedSlave
 from ..errors import PlantError
 from ..hub import hub_motion
 from ..integrators import NewmarkIntegrator
+from ..kernel import binding as _kernel_binding
 from ..model import InputSegment, PipeModel
 from ..parameters import PARAMETER_SPECS, PlantParameters
 
@@ -61,6 +62,8 @@ ENUMERATIONS = {
         "discharge work with the free end's absolute velocity (DESIGN.md section 3, default)",
         "discharge work with the relative velocity, the seed's Eq. 13 as printed")),
 }
+
+_kernel_binding.preload_bundled()  # inside an FMU: while its extraction folder exists (see there)
 
 
 def parameter_ports(specs, defaults: PlantParameters, tunable=(), group="Plant parameters", overrides=None):

@@ -215,6 +215,15 @@ def library() -> ctypes.CDLL | None:
     return _state["lib"]
 
 
+def preload_bundled() -> None:
+    """Load a library bundled next to this module now. Inside an FMU this module is imported when the first
+    instance is made, while its extraction folder exists; an importer may delete that folder when the instance
+    is freed while the module stays imported for the next instance (same package name), which would then find
+    neither the library nor the sources."""
+    if not _state["tried"] and not os.environ.get(LIBRARY_ENV) and (HERE / library_name()).is_file():
+        library()
+
+
 def unavailable_reason() -> str | None:
     """Why ``library()`` returned None (None if it is loaded or was not tried)."""
     return _state["error"]
