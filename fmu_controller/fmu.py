@@ -21,11 +21,22 @@ from fmu_plant.fmi.plant import parameter_ports, plant_parameters
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 
-from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_actuator_matrix
+from fmu_common.ports import Enumeration
+
+from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, default_law_gains, nominal_actuator_matrix
+from .robust import FeedforwardAdaptiveRobustLaw, nominal_quasi_static
 
 #: The nominal plant parameters the actuator matrix K_pea depends on (r_in only for the r_in < r_out check).
 NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "piezo_x0", "piezo_length", "piezo_width", "piezo_thickness",
                       "piezo_e31", "v_max")
+#: The default law's quasi-static model needs the whole static plant (not the hub profile, not the damping).
+STATIC_PARAMETERS = NOMINAL_PARAMETERS + ("EI", "rho", "r_hub", "rho_fluid", "U", "m_tip", "piezo_E", "piezo_rho",
+                                          "piezo_eps33", "piezo_stiffness", "end_velocity")
+LAW = Enumeration("ControlLaw", ("feedforward", "seed"), (
+    "default: the seed's adaptive-robust feedback on the deviation from the nominal quasi-static state, with "
+    "feedforward of the hub motion, integral action, anti-windup, a voltage budget and bounded adaptation "
+    "(fmu_controller/robust.py, docs/control.md)",
+    "the seed's law exactly as corrected in docs/control.md (Eqs. 20-29; fmu_controller/laws.py)"))
 
 
 class ControllerSlave(GuardedSlave):
@@ -35,6 +46,7 @@ class ControllerSlave(GuardedSlave):
     expected_errors = (ValueError, PlantError)
     feedthrough: ClassVar[bool] = True
     nominal: ClassVar[tuple[str, ...]] = NOMINAL_PARAMETERS
+    nominal_tunable: ClassVar[tuple[str, ...]] = ("v_max",)
 
     def __init__(self, **kwargs):
         self._law = None
@@ -61,6 +73,10 @@ class ControllerSlave(GuardedSlave):
                               group="Inputs", description=(
                                   f"{'Rate of the p' if rate else 'P'}lant's generalised coordinate "
                                   f"{name.replace('_dot', '')} of the {what}; connect RotatingPipe.{name}{used}")))
+        for name, unit, text in self.hub_inputs():
+            ports.append(Port(name, "Real", "input", "continuous", unit=unit, start=0.0, group="Inputs",
+                              description=f"{text}; connect RotatingPipe.{name}"))
+            inputs.append(name)
         deps = tuple(inputs) if self.feedthrough else ()
         for k, name in enumerate(indexed("v_a", nc)):
             ports.append(Port(name, "Real", "output", "continuous", initial="calculated", unit="V",
@@ -69,7 +85,7 @@ class ControllerSlave(GuardedSlave):
                                   f"Actuator voltage of piezo layer {k + 1}; connect RotatingPipe.{name}")))
         if self.nominal:
             ports += parameter_ports([SPECS_BY_NAME[name] for name in self.nominal], PlantParameters(),
-                                     tunable=("v_max",), group="Nominal plant parameters",
+                                     tunable=self.nominal_tunable, group="Nominal plant parameters",
                                      overrides={"piezo_length": dict(low=0.0, low_open=True)})
             for p in ports:
                 if p.name == "piezo_length":
@@ -81,6 +97,13 @@ class ControllerSlave(GuardedSlave):
 
     def gain_ports(self) -> list[Port]:
         return []
+
+    def hub_inputs(self) -> list[tuple[str, str, str]]:
+        """(name, unit, description) of inputs besides the plant coordinates (none by default)."""
+        return []
+
+    def _hub(self):
+        return ()
 
     @staticmethod
     def _vector(prefix, values, unit, what, tunable, low_open, units=None):
@@ -123,16 +146,17 @@ class ControllerSlave(GuardedSlave):
 
     def step(self, t, h):
         q, qd = self._inputs()
-        self._law.advance(t + h, q, qd)
+        self._law.advance(t + h, q, qd, *self._hub())
         self._v = None
 
     fast_inputs = True  # inputs have no range: the default accept_inputs (finite) is check_value's test
 
     def inputs_changed(self, names, values):
         self._v = None
-        if names == self._in_names:  # all inputs in the plant's output order: the arrays straight away
+        k = len(self._in_names)
+        if names[:k] == self._in_names:  # the coordinates in the plant's output order: the arrays straight away
             m = len(self._q_names)
-            self._in = (np.array(values[:m]), np.array(values[m:]))
+            self._in = (np.array(values[:m]), np.array(values[m:k]))
         else:
             self._in = None
 
@@ -144,7 +168,7 @@ class ControllerSlave(GuardedSlave):
             if v is None:
                 if self._law is None:  # before initialisation: the general path
                     return None
-                v = self._v = self._law.output(*self._inputs())
+                v = self._v = self._law.output(*self._inputs(), *self._hub())
             v = v.tolist()
             return [v[k] for k in idx]
         return read
@@ -157,7 +181,7 @@ class ControllerSlave(GuardedSlave):
                     self._preview = self.make_law()
                     self._preview.reset(self._start_time)
                 law = self._preview
-            self._v = law.output(*self._inputs())
+            self._v = law.output(*self._inputs(), *self._hub())
         return float(self._v[int(port.name[4:-1]) - 1])
 
     def value_changed(self, port, old):
@@ -185,20 +209,46 @@ class ControllerSlave(GuardedSlave):
 
 
 class AdaptiveRobustControllerSlave(ControllerSlave):
-    """The seed's adaptive-robust law (Eqs. 20-29, corrected as in DESIGN.md section 3)."""
+    """The default controller: parameter ``law`` = feedforward (default, fmu_controller/robust.py) or seed
+    (the seed's Eqs. 20-29 exactly as corrected in docs/control.md, fmu_controller/laws.py)."""
 
-    description = ("Adaptive-robust piezo controller of Khajehpour & Azadi (2015), Eqs. 20-29 with the corrections "
-                   "of DESIGN.md section 3 (filtered error, adaptation sign, pseudo-inverse, saturation at v_max)")
+    description = ("Adaptive-robust piezo controller of Khajehpour & Azadi (2015). Default (law = feedforward): the "
+                   "seed's adaptive-robust feedback (Eqs. 20-29 corrected) on the deviation from the quasi-static state "
+                   "of the controller's own nominal model, plus feedforward of the hub motion (inputs Omega, "
+                   "Omega_dot), integral action on the tip deflection with anti-windup, a voltage budget that gives "
+                   "the damping priority, and adaptation with leakage and projection. law = seed: the seed's law "
+                   "exactly (filtered error, adaptation sign, pseudo-inverse, saturation at v_max)")
+    nominal = STATIC_PARAMETERS
+    nominal_tunable = ("v_max", "U")
+
+    def hub_inputs(self):
+        return [("Omega", "rad/s", "Hub angular velocity (read by law = feedforward)"),
+                ("Omega_dot", "rad/s2", "Hub angular acceleration (read by law = feedforward)")]
+
+    def _hub(self):
+        if self._values.get("law", 1) == 2:
+            return ()
+        return (self._values["Omega"], self._values["Omega_dot"])
 
     def gain_ports(self):
         g = default_gains(self.n_modes)["adaptive_robust"]
+        f = default_law_gains(self.n_modes, "seed")
         m = 2 * self.n_modes
         c = self.coordinate
-        ports = self._vector("K_D", g["K_D"], "N.s/m", lambda k: (
-            f"Diagonal entry {k} of the gain K_D on the filtered error sigma (seed Eq. 20), coordinate {c(k)}"),
-            tunable=True, low_open=True)
+        ports = [Port("law", "Enumeration", "parameter", "fixed", initial="exact", start=1, enumeration=LAW,
+                      group="Gains", description=f"Control law; {LAW.text()}")]
+        ports += self._vector("K_D", g["K_D"], "N.s/m", lambda k: (
+            f"law = seed: diagonal entry {k} of the gain K_D on the filtered error sigma (seed Eq. 20), coordinate "
+            f"{c(k)}"), tunable=True, low_open=True)
         ports += self._vector("Lambda", g["Lambda"], "1/s", lambda k: (
-            f"Diagonal entry {k} of Lambda in sigma = qd + Lambda q (seed Eq. 22 corrected), coordinate {c(k)}"),
+            f"law = seed: diagonal entry {k} of Lambda in sigma = qd + Lambda q (seed Eq. 22 corrected), coordinate "
+            f"{c(k)}"), tunable=True, low_open=True)
+        ports += self._vector("K_D_dev", f["K_D"], "N.s/m", lambda k: (
+            f"law = feedforward: diagonal entry {k} of K_D on sigma = (qd - qd_s) + Lambda_dev (q - q_s), the "
+            f"deviation from the quasi-static state, coordinate {c(k)} (default: tuned for the seed's patch layout)"),
+            tunable=True, low_open=True)
+        ports += self._vector("Lambda_dev", f["Lambda"], "1/s", lambda k: (
+            f"law = feedforward: diagonal entry {k} of Lambda_dev in sigma, coordinate {c(k)}"),
             tunable=True, low_open=True)
         ports += self._vector("gamma", g["gamma"], None, lambda k: (
             f"Adaptation rate of the bound estimate mu_hat[{k}] (seed Eq. 28, sign corrected), with |e| counted "
@@ -207,25 +257,43 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
         ports += self._vector("mu0", g["mu0"], None, lambda k: (
             f"Initial bound estimate mu_hat[{k}](t0) = delta{k - 1} (seed Eq. 29)"),
             tunable=False, low_open=False, units=("N", "N/m", "N/m2"))
+        ports += self._vector("mu_max", f["mu_max"], None, lambda k: (
+            f"law = feedforward: upper bound of the projection of mu_hat[{k}]"),
+            tunable=False, low_open=False, units=("N", "N/m", "N/m2"))
         for name, unit, value, low_open, text in (
                 ("epsilon0", "W", g["epsilon0"], True, "Initial boundary-layer width eps(t0) of the robust term "
                                                       "(seed Eq. 25)"),
                 ("K_epsilon", "1/s", g["K_epsilon"], False, "Decay rate of eps: eps = epsilon0 exp(-K_epsilon "
-                                                           "(t - t0))")):
+                                                           "(t - t0))"),
+                ("eps_min", "W", f["eps_min"], False, "law = feedforward: floor of eps (0: none)"),
+                ("k_leak", "1/s", f["k_leak"], False, "law = feedforward: leakage rate of mu_hat towards mu0"),
+                ("k_I", "1/s", f["k_I"], False, "law = feedforward: integral rate on the tip deflection"),
+                ("v_fb_max", "V", f["v_fb_max"], False, "law = feedforward: cap of the feedback (damping) voltage "
+                                                         "per channel, at most v_max")):
             port = Port(name, "Real", "parameter", "fixed", initial="exact", unit=unit, start=float(value), low=0.0,
                         low_open=low_open, group="Gains", description="")
             port.description = f"{text}; accepted: {port.range_text()}"
             ports.append(port)
-        assert len(ports) == 2 * m + 8
+        ports.append(Port("feedforward", "Boolean", "parameter", "fixed", initial="exact", start=True, group="Gains",
+                          description="law = feedforward: feedforward of the quasi-static tip deflection on (true) "
+                                      "or off (integral action only)"))
         return ports
 
     def make_law(self):
-        K, v_max = self._actuator_matrix()
-        m = 2 * self.n_modes
         v = self._values
-        return AdaptiveRobustLaw(K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
-                                 gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
-                                 mu0=self._vec("mu0", 3))
+        m = 2 * self.n_modes
+        if v["law"] == 2:  # the seed's law, exactly
+            K, v_max = self._actuator_matrix()
+            return AdaptiveRobustLaw(K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
+                                     gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
+                                     mu0=self._vec("mu0", 3))
+        params = plant_parameters(v, self.nominal)
+        return FeedforwardAdaptiveRobustLaw(
+            nominal_quasi_static(params, self.n_modes), params.v_max, K_D=self._vec("K_D_dev", m),
+            Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
+            K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
+            v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
+            eps_min=v["eps_min"])
 
 
 class PDControllerSlave(ControllerSlave):

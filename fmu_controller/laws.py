@@ -43,7 +43,7 @@ GAINS_FILE = Path(__file__).with_name("data") / "gains.json"
 
 __all__ = [
     "ControlLawError", "ControlLaw", "PassiveLaw", "PDLaw", "AdaptiveRobustLaw",
-    "nominal_actuator_matrix", "default_gains", "GAINS_FILE",
+    "nominal_actuator_matrix", "default_gains", "default_law_gains", "GAINS_FILE",
 ]
 
 
@@ -335,6 +335,18 @@ _BUILTIN_GAINS = {
         "kp": {"axial": 4.1622e-07, "lateral": [14.939744, 1.092969, 2.890293]},
         "kd": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
     },
+    "feedforward": {
+        "seed": {
+            "K_D": {"axial": 0.001982, "lateral": [1.3316, 0.521438, 0.339234]},
+            "Lambda": {"axial": 0.00021, "lateral": [11.21939, 2.096067, 8.52005]},
+            "k_I": 0.3, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001,
+        },
+        "layers-1m": {
+            "K_D": {"axial": 1e-09, "lateral": 2.0},
+            "Lambda": {"axial": 1.0, "lateral": 15.0},
+            "k_I": 10.0, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001,
+        },
+    },
 }
 
 
@@ -351,6 +363,22 @@ def _expand(value, n):
             parts.append(block)
         return np.concatenate(parts)
     return np.array(value, dtype=float) if isinstance(value, list) else value
+
+
+def default_law_gains(n_modes: int = 3, layout: str = "seed") -> dict:
+    """Gains of the default law (``fmu_controller.robust``) tuned by tools/tune_controller.py for a layout.
+
+    ``layout``: "seed" (the 0.4-0.6 m patch, both plant configurations; the FMU's defaults) or "layers-1m"
+    (full-length layers). Returns K_D, Lambda as 2n-vectors and k_I, v_fb_max, k_leak, mu_max, eps_min;
+    gamma, epsilon0, K_epsilon and mu0 are the seed law's (``default_gains``).
+    """
+    data = default_gains(n_modes, raw=True)
+    layouts = data["feedforward"]
+    if layout not in layouts:
+        raise ControlLawError(f"layout = {layout!r} has no tuned gains; accepted: {', '.join(sorted(layouts))}")
+    default_gains(n_modes)  # the mode-count check
+    n = data["n_modes"]
+    return {k: _expand(v, n) for k, v in layouts[layout].items() if not k.startswith("_")}
 
 
 def default_gains(n_modes: int = 3, raw: bool = False) -> dict:

@@ -175,7 +175,8 @@ def closed_loop(plant_fmu: str, controller_fmu: str, omega: float, U: float, sto
                 step: float = 1e-3, record_every: int = 10, plant_parameters: dict | None = None,
                 controller_parameters: dict | None = None) -> dict:
     """Plant + controller FMUs stepped by hand with FMU2Slave (Gauss-Seidel: plant outputs -> controller
-    inputs -> controller v_a -> plant inputs, then both step). Returns the recorded time series."""
+    inputs -> controller v_a -> plant inputs, then both step); the hub motion (Omega, Omega_dot) goes to the
+    controller too where it has those inputs. Returns the recorded time series."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -183,7 +184,7 @@ def closed_loop(plant_fmu: str, controller_fmu: str, omega: float, U: float, sto
         ctrl = Instance(Path(controller_fmu), "controller", unzip_dir=extract(controller_fmu, unzipdir=f"{tmp}/c"))
         plant.initialize(omega=omega, U=U, **(plant_parameters or {}))
         ctrl.initialize(**(controller_parameters or {}))
-        names = PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD
+        names = PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD + [n for n in ("Omega", "Omega_dot") if n in ctrl.variables]
         pvr = [plant.vr(n) for n in names]
         cvr = [ctrl.vr(n) for n in names]
         pva, cva = [plant.vr(n) for n in VA], [ctrl.vr(n) for n in VA]

@@ -26,7 +26,7 @@ def ar_settings():
     fmu = dict(NOMINAL)
     fmu.update({f"K_D[{k + 1}]": x for k, x in enumerate(K_D)})
     fmu.update({f"gamma[{k + 1}]": x for k, x in enumerate(gamma)})
-    fmu.update({"mu0[1]": 0.01, "epsilon0": 0.02})
+    fmu.update({"mu0[1]": 0.01, "epsilon0": 0.02, "law": 2})  # law = seed
     K = nominal_actuator_matrix(PlantParameters(**NOMINAL), N_MODES)
     law = AdaptiveRobustLaw(K, 150.0, K_D=K_D, Lambda=g["Lambda"], gamma=gamma, epsilon0=0.02,
                             K_epsilon=g["K_epsilon"], mu0=[0.01, g["mu0"][1], g["mu0"][2]])
@@ -159,7 +159,7 @@ def test_closed_loop_of_fmus_equals_the_monolithic_runner(fmus):
     g = default_gains(N_MODES)["adaptive_robust"]
     ref = run_monolithic(params, AdaptiveRobustLaw(K, params.v_max, **g), N_MODES, stop_time=0.5, step=1e-3)
     plant = Instance(fmus["RotatingPipe"], "plant").initialize(U=1.0, omega=2.0, t_spinup=1.0)
-    ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize()
+    ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize(law=2)  # law = seed
     states, tips, volts = [], [], []
     for k in range(501):
         y = plant.reals(INPUTS)

@@ -63,7 +63,7 @@ def test_a_batched_set_with_one_bad_value_rejects_that_value_only(fmus):
     assert plant.reals(VA).tolist() == [10.0, 2.0]  # as one set per variable: the good value is stored
     plant.close()
 
-    ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize()
+    ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize(law=2)  # law = seed
     law = AdaptiveRobustLaw(nominal_actuator_matrix(PlantParameters(), N_MODES), 200.0)
     law.reset(0.0)
     x = np.linspace(-1e-3, 1e-3, len(INPUTS))

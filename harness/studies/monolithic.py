@@ -8,6 +8,9 @@ co-simulation's with a fixed communication step h (zero-order hold, Jacobi order
     plant:         t_k -> t_k + h in equal Newmark sub-steps <= max_internal_step, v_a = v_k held
     law:           law.advance(t_k + h, q_k, qd_k)          (its inputs held over the step too)
 
+Laws with ``needs_hub`` also get the hub's Omega(t_k), Omega_dot(t_k) (the plant's outputs of the same
+names in the co-simulation) as the last two arguments of ``output`` and ``advance``.
+
 The recorded ``v_a`` at t_k is the voltage held over [t_k, t_k + h).
 """
 from __future__ import annotations
@@ -77,22 +80,27 @@ def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, 
     p = model.params
     omega, t_spin, profile = p.omega, p.t_spinup, p.spinup_profile
     output, advance, pstep = law.output, law.advance, plant.step
+    needs_hub = getattr(law, "needs_hub", False)  # laws that read Omega, Omega_dot (plant outputs too)
     for k in range(n_steps + 1):
         t = k * step
         q, qd = plant.q, plant.qd
-        v = output(q, qd)
+        hub = hub_motion(t, omega, t_spin, profile)
+        v = output(q, qd, hub[1], hub[2]) if needs_hub else output(q, qd)
         if k % every == 0:
             rec_t[j] = t
             rec_q[j] = q
             rec_qd[j] = qd
             rec_v[j] = v
-            rec_hub[j] = hub_motion(t, omega, t_spin, profile)
+            rec_hub[j] = hub
             j += 1
         if k == n_steps:
             break
         for _ in range(n_sub):
             pstep(h_sub, v)
-        advance(t + step, q, qd)
+        if needs_hub:
+            advance(t + step, q, qd, hub[1], hub[2])
+        else:
+            advance(t + step, q, qd)
     wall = _time.perf_counter() - wall0
 
     n = model.n
