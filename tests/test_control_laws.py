@@ -252,7 +252,7 @@ def test_bad_channel_count():
 # -- default gains -----------------------------------------------------------------------------------
 def test_gains_file_matches_the_builtin_copy():
     data = json.loads(laws.GAINS_FILE.read_text())
-    for key in ("n_modes", "basis", "adaptive_robust", "pd"):
+    for key in ("n_modes", "basis", "adaptive_robust", "pd", "feedforward"):
         assert data[key] == laws._BUILTIN_GAINS[key], key
     assert "comment" in data
 

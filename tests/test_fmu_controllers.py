@@ -181,3 +181,42 @@ def test_closed_loop_of_fmus_equals_the_monolithic_runner(fmus):
     assert abs(tips[-1]) > 1e-3
     plant.close()
     ctrl.close()
+
+
+def test_default_law_closed_loop_of_fmus_equals_the_monolithic_runner(fmus):
+    """The default law (law = feedforward, reading the plant's Omega and Omega_dot), 0.5 s of a 1 s spin-up with
+    flow at 1 ms, stepped by hand: the same voltages as the pure law in harness.studies.monolithic."""
+    from fmu_controller.laws import default_law_gains
+    from fmu_controller.robust import FeedforwardAdaptiveRobustLaw, nominal_quasi_static
+    from harness.studies.monolithic import run_monolithic
+
+    params = PlantParameters(U=0.5, omega=1.0, t_spinup=1.0, piezo_stiffness=False)
+    law = FeedforwardAdaptiveRobustLaw(nominal_quasi_static(params, N_MODES), params.v_max,
+                                       **default_law_gains(N_MODES, "seed"), **{
+                                           k: v for k, v in default_gains(N_MODES)["adaptive_robust"].items()
+                                           if k in ("gamma", "epsilon0", "K_epsilon", "mu0")})
+    ref = run_monolithic(params, law, N_MODES, stop_time=0.5, step=1e-3)
+    plant = Instance(fmus["RotatingPipe"], "plant").initialize(U=0.5, omega=1.0, t_spinup=1.0, piezo_stiffness=False)
+    ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize(U=0.5, piezo_stiffness=False)
+    assert ctrl.get("law") == 1
+    names = INPUTS + ["Omega", "Omega_dot"]
+    volts, hubs = [], []
+    for k in range(501):
+        y = plant.reals(names)
+        hubs.append(y[-2:].copy())
+        ctrl.set_reals(names, y)
+        v = ctrl.reals(VA)
+        volts.append(v)
+        if k == 500:
+            break
+        plant.set_reals(VA, v)
+        plant.fmu.doStep(k * 1e-3, 1e-3)
+        ctrl.fmu.doStep(k * 1e-3, 1e-3)
+    # the plant FMU's Omega(t) and the runner's hub_motion(k h) agree to round-off only (the FMU's time is a sum
+    # of steps); fed the runner's values the FMU gives its voltages to 1e-9 V, fed the plant's the closed loops
+    # drift apart by up to ~4e-4 V at a few steps of the 500 (round-off amplified in the loop)
+    np.testing.assert_allclose(np.array(hubs), np.vstack([ref["Omega"], ref["Omega_dot"]]).T, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.array(volts), ref["v_a"], rtol=0, atol=1e-5 * params.v_max)
+    assert np.abs(ref["v_a"]).max() > 10.0
+    plant.close()
+    ctrl.close()
