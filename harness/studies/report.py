@@ -1,6 +1,12 @@
-"""The metrics table (printed at the end of ``pipe-cosim run``) and ``results/report.md`` with the figures."""
+"""The metrics table (printed at the end of ``pipe-cosim run``) and ``results/report.md`` with the figures.
+
+The report covers every run made into its folder: ``runs.json`` beside it keeps the rows (metrics, description,
+whether figures exist, error text), and a later ``pipe-cosim run NAME`` into the same folder replaces the rows it
+ran and keeps the others, so running one case does not turn the full report into a one-case table.
+"""
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -45,12 +51,44 @@ def text_table(results: list[dict]) -> str:
     return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
+INDEX = "runs.json"
+Q_NOTE = ("The generalised coordinates are those of the plant's Ritz basis; in the seed's Eq. (43) basis they are "
+          "large and cancel each other (tens of mm for a tip deflection of 0.2 mm), so read the deflection from the "
+          "tip-deflection figures.")
+
+
+def _json_value(x):
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
+def merged_rows(out_dir: Path, results: list[dict], command: str) -> list[dict]:
+    """The rows of earlier runs into out_dir (from runs.json) with this run's rows replacing theirs by name."""
+    path = Path(out_dir) / INDEX
+    try:
+        old = json.loads(path.read_text())["rows"]
+    except (FileNotFoundError, ValueError, KeyError, TypeError):
+        old = []
+    new = {r["name"]: {"name": r["name"], "label": r.get("label", r["name"]), "description": r.get("description", ""),
+                       "metrics": {k: _json_value(v) for k, v in (r.get("metrics") or {}).items()},
+                       "figures": bool(r.get("figures")), "error": str(r["error"]) if r.get("error") else None,
+                       "command": command} for r in results}
+    rows = [new.pop(r["name"]) if r.get("name") in new else r for r in old if isinstance(r, dict) and "name" in r]
+    rows += list(new.values())
+    path.write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+    return rows
+
+
 def write_report(out_dir: Path, results: list[dict], command: str = "pipe-cosim run") -> Path:
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = merged_rows(out_dir, results, command)
     header, rows = table_rows(results)
+    commands = sorted({r.get("command", command) for r in results} - {command})
+    earlier = (f" Rows of earlier runs into this folder are kept ({', '.join(f'`{c}`' for c in commands)}; "
+               f"index: `{INDEX}`)." if commands else "")
     lines = [
         "# pipe-cosim results", "",
-        f"Produced by `{command}`. Per case: `<case>/timeseries.csv`, `<case>/metrics.json`, figures. "
+        f"Produced by `{command}`.{earlier} Per case: `<case>/timeseries.csv`, `<case>/metrics.json`, figures. "
         "Reductions (dB) are against the case's uncontrolled twin (PassiveController); RMS from the end of the "
         "spin-up to the end of the run, peaks over the whole run, oscillation = deflection minus its quasi-static "
         "part (zero-phase low-pass), settling time to within 5 % of the peak (definitions: docs/harness.md).", "",
@@ -68,6 +106,8 @@ def write_report(out_dir: Path, results: list[dict], command: str = "pipe-cosim 
         lines += ["", f"## {r['name']}", "", r.get("description", ""), ""]
         for fig in FIGURES:
             if (out_dir / r["name"] / fig).exists():
+                if fig.startswith("q_"):
+                    lines += ["", Q_NOTE, ""]
                 lines.append(f"![{r['name']} {fig[:-4]}]({r['name']}/{fig})")
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")

@@ -168,7 +168,9 @@ def finish(result: RunResult, twin: RunResult | None, figures: bool = True) -> N
         json.dumps({k: _json_value(v) for k, v in result.metrics.items()}, indent=2) + "\n")
     if figures:
         label = "controlled" if twin_series is not None else s.name
-        result.figures = write_figures(result.out_dir, f"{s.name}: {s.description}", result.series,
+        # a short title (the full description is in the report beside the figures)
+        title = f"{s.name} ({Path(s.controller).stem}" + (f", {s.configuration})" if s.configuration else ")")
+        result.figures = write_figures(result.out_dir, title, result.series,
                                        twin_series, result.v_max if math.isfinite(result.v_max) else None,
                                        label=f"{label} ({Path(s.controller).stem})",
                                        twin_label=f"uncontrolled ({twin.scenario.controller})" if twin else "")
