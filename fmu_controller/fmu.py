@@ -269,7 +269,9 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
                 ("k_leak", "1/s", f["k_leak"], False, "law = feedforward: leakage rate of mu_hat towards mu0"),
                 ("k_I", "1/s", f["k_I"], False, "law = feedforward: integral rate on the tip deflection"),
                 ("v_fb_max", "V", f["v_fb_max"], False, "law = feedforward: cap of the feedback (damping) voltage "
-                                                         "per channel, at most v_max")):
+                                                         "per channel, at most v_max"),
+                ("slew", "V/s", f["slew"], True, "law = feedforward: slew-rate limit of the quasi-static voltage "
+                                                  "(a fast ramp to v_max would excite the first bending mode)")):
             port = Port(name, "Real", "parameter", "fixed", initial="exact", unit=unit, start=float(value), low=0.0,
                         low_open=low_open, group="Gains", description="")
             port.description = f"{text}; accepted: {port.range_text()}"
@@ -293,7 +295,7 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
             Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
             K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
             v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
-            eps_min=v["eps_min"])
+            eps_min=v["eps_min"], slew=v["slew"])
 
 
 class PDControllerSlave(ControllerSlave):

@@ -336,15 +336,16 @@ _BUILTIN_GAINS = {
         "kd": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
     },
     "feedforward": {
+        "basis": "patch",
         "seed": {
-            "K_D": {"axial": 0.001982, "lateral": [1.3316, 0.521438, 0.339234]},
-            "Lambda": {"axial": 0.00021, "lateral": [11.21939, 2.096067, 8.52005]},
-            "k_I": 0.3, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001,
+            "K_D": {"axial": 1e-09, "lateral": [6324.555, 632.4555, 632.4555]},
+            "Lambda": {"axial": 1.0, "lateral": 7.905694e-11},
+            "k_I": 0.3, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 100.0,
         },
         "layers-1m": {
-            "K_D": {"axial": 1e-09, "lateral": 2.0},
-            "Lambda": {"axial": 1.0, "lateral": 15.0},
-            "k_I": 10.0, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001,
+            "K_D": {"axial": 1e-09, "lateral": [6324.555, 632.4555, 1897.367]},
+            "Lambda": {"axial": 1.0, "lateral": 7.905694e-11},
+            "k_I": 3.0, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 100.0,
         },
     },
 }
@@ -369,11 +370,12 @@ def default_law_gains(n_modes: int = 3, layout: str = "seed") -> dict:
     """Gains of the default law (``fmu_controller.robust``) tuned by tools/tune_controller.py for a layout.
 
     ``layout``: "seed" (the 0.4-0.6 m patch, both plant configurations; the FMU's defaults) or "layers-1m"
-    (full-length layers). Returns K_D, Lambda as 2n-vectors and k_I, v_fb_max, k_leak, mu_max, eps_min;
+    (full-length layers). They act on the coordinates of the basis ``default_gains(raw=True)["feedforward"]
+    ["basis"]`` (the patch basis, the plant's ``auto``) at n = 3. Returns K_D, Lambda as 2n-vectors and k_I, v_fb_max, k_leak, mu_max, eps_min;
     gamma, epsilon0, K_epsilon and mu0 are the seed law's (``default_gains``).
     """
     data = default_gains(n_modes, raw=True)
-    layouts = data["feedforward"]
+    layouts = {k: v for k, v in data["feedforward"].items() if k != "basis"}
     if layout not in layouts:
         raise ControlLawError(f"layout = {layout!r} has no tuned gains; accepted: {', '.join(sorted(layouts))}")
     default_gains(n_modes)  # the mode-count check

@@ -20,7 +20,8 @@ four-term forms below are exact for the linearised model)::
 
 The law (per step; ``sat_c(x)`` clips channel-wise to [-c, c])::
 
-    v_qs  = u (y_P + xi)                           feedforward of the hub motion + integral action
+    v_qs  = u (y_P + xi)                           feedforward of the hub motion + integral action,
+            limited to v_qs,prev +- slew h         slew-rate limit (a fast ramp to v_max excites the first mode)
     q_s   = q_P - Q_v sat_vmax(v_qs)               quasi-static state under that voltage
     qd_s  = (q_s - q_s,prev) / h                   its rate (backward difference over the last step)
     e     = [q - q_s, qd - qd_s],  sigma = (qd - qd_s) + Lambda (q - q_s)     (seed Eq. 22, corrected)
@@ -31,12 +32,12 @@ The law (per step; ``sat_c(x)`` clips channel-wise to [-c, c])::
 
 States and their equations (exact for inputs held over a step)::
 
-    xi'     = k_I y,  y = t^T q (measured tip deflection); frozen while v_qs is clipped by the budget and
-              k_I y would increase |y_P + xi| (conditional integration: the anti-windup)
+    xi'     = k_I y,  y = t^T q (measured tip deflection); frozen while v_qs is clipped by the budget or the
+              slew limit and k_I y would increase |y_P + xi| (conditional integration: the anti-windup)
     mu_hat' = gamma S |sigma| - k_leak (mu_hat - mu0), then projected on [0, mu_max] (bounded adaptation:
               leakage and projection; the seed's Eq. 28 has neither)
     eps     = max(eps_min, epsilon0 exp(-K_epsilon (t - t0)))
-    q_s,prev (2n): q_s of the last step (for qd_s)
+    q_s,prev (2n): q_s of the last step (for qd_s); v_qs,prev (N): the slew-limited v_qs of the last step
 
 Why these pieces: the two layers cannot drive all 2n coordinates to zero, but they can cancel the tip's
 quasi-static lag along u wherever |v_qs| <= v_max, which proportional feedback alone never does (it
@@ -48,7 +49,7 @@ q_s = 0 the law is the seed's (``fmu_controller.laws.AdaptiveRobustLaw`` keeps t
 
 Parameters: the seed law's K_D, Lambda (2n), gamma (3), epsilon0, K_epsilon, mu0 (3); new: k_I (1/s),
 feedforward (0 or 1: switch of the y_P term), v_fb_max (V, cap of the feedback voltage per channel),
-k_leak (1/s), mu_max (3), eps_min (W). C port: per step one 6 x 6 solve with 3 right-hand sides, a 2 x 6
+k_leak (1/s), mu_max (3), eps_min (W), slew (V/s). C port: per step one 6 x 6 solve with 3 right-hand sides, a 2 x 6
 pseudo-inverse product and a handful of dot products; the matrices K0..K3 (2n x 2n), P0..P3 (2n),
 K_pea (2n x N), pinv(K_pea) (N x 2n) and t (2n) are constants of the nominal model.
 """
@@ -128,15 +129,15 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
     """The default law (module docstring): quasi-static feedforward + integral + the seed's feedback.
 
     ``output(q, qd, Omega, Omega_dot)`` and ``advance(t_new, q, qd, Omega, Omega_dot)``; the hub motion is
-    an input (``needs_hub = True``). State: t, t0, xi, mu_hat (3), eps, q_s_prev (2n) and the time of
-    q_s_prev.
+    an input (``needs_hub = True``). State: t, t0, xi, mu_hat (3), eps, q_s_prev (2n), v_qs_prev (N) and
+    t_prev, the time of q_s_prev.
     """
 
     needs_hub = True
 
     def __init__(self, model: QuasiStaticModel, v_max=200.0, K_D=1.0, Lambda=1.0, gamma=0.0, epsilon0=0.5,
                  K_epsilon=0.05, mu0=(0.0, 0.0, 0.0), k_I=10.0, feedforward=1, v_fb_max=None, k_leak=0.1,
-                 mu_max=(0.03, 0.0, 0.0), eps_min=1e-3):
+                 mu_max=(0.03, 0.0, 0.0), eps_min=1e-3, slew=math.inf):
         if not isinstance(model, QuasiStaticModel):
             _reject("model", model, "a QuasiStaticModel (fmu_controller.robust.nominal_quasi_static)")
         self.model = model
@@ -161,6 +162,7 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
         if np.any(self.mu0 > self.mu_max):
             _reject("mu0", list(self.mu0), f"entries <= mu_max = {list(self.mu_max)}")
         self.eps_min = _positive_scalar("eps_min", eps_min, allow_zero=True)
+        self.slew = math.inf if slew == math.inf else _positive_scalar("slew", slew)  # V/s; inf: no limit
         self._cache = None
         self.reset(0.0)
 
@@ -170,6 +172,7 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
         self.mu_hat = self.mu0.copy()
         self.eps = max(self.eps_min, self.epsilon0)
         self.q_s_prev = None
+        self.v_qs_prev = np.zeros(self.n_channels)
         self.t_prev = self.t
         self._cache = None
 
@@ -190,8 +193,14 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
         bb = float(b @ b)
         u = b / bb if bb > 0.0 else np.zeros_like(b)
         v_qs = u * (self.feedforward * y_P + self.xi)
-        q_s = q_P - Q_v @ np.clip(v_qs, -vm, vm)
         dt = self.t - self.t_prev
+        slewed = False
+        if self.slew < math.inf and self.q_s_prev is not None:  # slew-rate limit of the quasi-static voltage
+            step = self.slew * dt
+            lo, hi = self.v_qs_prev - step, self.v_qs_prev + step
+            slewed = bool(np.any(v_qs < lo) or np.any(v_qs > hi))
+            v_qs = np.clip(v_qs, lo, hi)
+        q_s = q_P - Q_v @ np.clip(v_qs, -vm, vm)
         qd_s = (q_s - self.q_s_prev) / dt if (self.q_s_prev is not None and dt > 0.0) else np.zeros_like(q_s)
         dq, dqd = q - q_s, qd - qd_s
         sigma = dqd + self.Lambda * dq
@@ -206,10 +215,11 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
             g = g + (beta * beta / den) * sigma  # - u0 (Eq. 25)
         v_fb = np.clip(self.K_pinv @ g, -self.v_fb_max, self.v_fb_max)
         room = vm - np.abs(v_fb)
-        clipped = bool(np.any(np.abs(v_qs) > room))
-        v = np.clip(v_qs, -room, room) + v_fb
+        clipped = slewed or bool(np.any(np.abs(v_qs) > room))
+        v_applied = np.clip(v_qs, -room, room)
+        v = v_applied + v_fb
         y = float(self.model.tip @ q)
-        out = (v, sigma, ns, S, y, self.feedforward * y_P + self.xi, clipped, q_s)
+        out = (v, sigma, ns, S, y, self.feedforward * y_P + self.xi, clipped, q_s, np.clip(v_qs, -vm, vm))
         self._cache = (key, out)
         return out
 
@@ -220,7 +230,7 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
     def advance(self, t_new: float, q, qd, Omega=0.0, Omega_dot=0.0) -> None:
         dt = self._step_length(t_new)
         q, qd, _ = self._inputs(q, qd)
-        v, sigma, ns, S, y, level, clipped, q_s = self._evaluate(q, qd, *self._hub(Omega, Omega_dot))
+        v, sigma, ns, S, y, level, clipped, q_s, v_qs = self._evaluate(q, qd, *self._hub(Omega, Omega_dot))
         if dt > 0.0:
             dxi = self.k_I * y * dt
             if not (clipped and dxi * level > 0.0):  # conditional integration (anti-windup)
@@ -233,7 +243,7 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
             else:
                 self.mu_hat = self.mu_hat + rate * dt
             np.clip(self.mu_hat, 0.0, self.mu_max, out=self.mu_hat)
-            self.q_s_prev, self.t_prev = q_s.copy(), self.t
+            self.q_s_prev, self.v_qs_prev, self.t_prev = q_s.copy(), v_qs.copy(), self.t
         self.t = float(t_new)
         self.eps = max(self.eps_min, self.epsilon0 * math.exp(-self.K_epsilon * (self.t - self.t0)))
         self._cache = None
@@ -241,7 +251,7 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
     # -- state ------------------------------------------------------------------------------------
     def get_state(self) -> dict:
         return copy.deepcopy({"t": self.t, "t0": self.t0, "xi": self.xi, "mu_hat": self.mu_hat, "eps": self.eps,
-                              "q_s_prev": self.q_s_prev, "t_prev": self.t_prev})
+                              "q_s_prev": self.q_s_prev, "v_qs_prev": self.v_qs_prev, "t_prev": self.t_prev})
 
     def set_state(self, state: dict) -> None:
         s = copy.deepcopy(dict(state))
@@ -254,5 +264,8 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
             if qp.shape != (self.ndof,) or not np.all(np.isfinite(qp)):
                 _reject("state['q_s_prev']", s["q_s_prev"], f"None or a vector of {self.ndof} finite numbers")
         self.t, self.t0, self.t_prev = float(s["t"]), float(s["t0"]), float(s["t_prev"])
-        self.xi, self.mu_hat, self.eps, self.q_s_prev = float(s["xi"]), mu, float(s["eps"]), qp
+        vp = np.array(s["v_qs_prev"], dtype=float)
+        if vp.shape != (self.n_channels,) or not np.all(np.isfinite(vp)):
+            _reject("state['v_qs_prev']", s["v_qs_prev"], f"a vector of {self.n_channels} finite numbers")
+        self.xi, self.mu_hat, self.eps, self.q_s_prev, self.v_qs_prev = float(s["xi"]), mu, float(s["eps"]), qp, vp
         self._cache = None

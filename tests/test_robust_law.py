@@ -103,7 +103,7 @@ def quasi_static_state(law, Om, Omd, v):
 def test_budget_gives_the_damping_priority_when_the_quasi_static_demand_saturates(qs_seed):
     """omega 2 rad/s, U 1 m/s needs ~600 V: at the quasi-static state the output is v_max along u; a deviation
     from it adds the feedback voltage on top of a reduced quasi-static part, and |v| stays within v_max."""
-    law = make(qs_seed, k_I=0.0)
+    law = make(qs_seed, k_I=0.0, K_D=1e4)
     law.reset(0.0)
     q_P, Q_v, y_P, b = law.model.solve(2.0, 0.0)
     v_qs = b / (b @ b) * y_P
@@ -201,3 +201,20 @@ def test_layers_1m_spin_up_is_suppressed_by_40_db_with_the_tuned_gains():
     ratio = np.abs(controlled["tip_lateral"]).max() / np.abs(passive["tip_lateral"]).max()
     assert 20 * math.log10(1 / ratio) >= 40.0, ratio
     assert 0.0 < np.abs(controlled["v_a"]).max() <= p.v_max
+
+
+def test_slew_limit_of_the_quasi_static_voltage(qs_seed):
+    """The quasi-static voltage moves at most slew h per step (from 0 at the start), and the integral is frozen
+    while the limit binds in the direction it would push."""
+    law = make(qs_seed, slew=100.0, k_I=10.0)
+    law.reset(0.0)
+    q_P, Q_v, y_P, b = law.model.solve(2.0, 0.0)
+    q_s = q_P - Q_v @ np.clip(b / (b @ b) * y_P, -200.0, 200.0)
+    zero = np.zeros_like(q_s)
+    law.advance(1e-3, q_s, zero, 2.0, 0.0)  # the first step sets the reference (no limit before a step)
+    previous = law.v_qs_prev.copy()
+    v = law.output(q_s, zero, 2.0, 0.0)
+    q_lag = q_s * 1.5
+    law.advance(2e-3, q_lag, zero, 2.0, 0.0)
+    assert np.all(np.abs(law.v_qs_prev - previous) <= 100.0 * 1e-3 + 1e-12)
+    assert np.all(np.abs(v) <= 200.0)

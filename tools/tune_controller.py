@@ -8,18 +8,23 @@ The law is ``fmu_controller.robust.FeedforwardAdaptiveRobustLaw``. Its feedforwa
 direction come from the nominal model and need no tuning; the search is over the feedback that acts on the
 deviation from the quasi-static state and over the integral rate:
 
-    lateral K_D = s_d K_D,base,  lateral K_D Lambda = s_p (K_D Lambda)_base,  k_I
+    lateral K_D = s_d w,  lateral K_D Lambda = s_p w,  w = [1, a_2, .., a_n],  k_I
 
-(axial entries as in the base; base = the seed law's gains of gains.json for the seed layout, uniform
-gains 1 N s/m and 1 N/m for layers-1m, where the layers act on the whole pipe). For every candidate the
+on the grid GRID (axial entries AXIAL: the law leaves the stretch alone). The gains act on the plant's
+generalised coordinates, so they belong to a basis and n (printed; the FMUs' default is ``auto``, the patch
+basis, whose coordinates are the structure's lowest modes plus the static shape of the layers' moment).
+For every candidate the
 loop is linearised about the spinning equilibrium of each case of the layout (omega 1 or 2 rad/s, U 0.5 or
 1 m/s; both plant configurations for the seed layout) and discretised exactly as the simulation runs it: one
 Newmark step (average acceleration) of 1 ms with the voltage held, the law's integral and the backward
 difference of q_s as discrete states. The robust term's largest gain rho = mu_max[0] is added to K_D as a
-second check, and the loop must stay stable with the feedback scaled by 0.3 and 1.3 (saturation lowers the
-effective gain; 30 % upward margin). Objective: the largest worst-case decay rate (over cases and both rho) of the modes whose
-eigenvector lies mainly in the lateral coordinates or the integral state; the axial modes, which the law
-does not act on, are left out. Ties go to the larger k_I. The exact zero-order-hold discretisation of the
+second check, and every lateral mode must stay stable with the feedback scaled by 0.3 and 1.3 (saturation
+lowers the effective gain; 30 % upward margin). Objective: the largest decay rate, averaged over the cases
+(worst of both rho per case), of the slowest of the modes below 3 times the first bending frequency (the first bending mode and the integral's,
+which carry the tip's response to the spin-up) whose eigenvector lies mainly in the lateral coordinates or the
+integral state; the axial modes, which the law does not act on, are left out. (The average, not the worst
+case: with the seed layout's stiff layers the first mode is nearly uncontrollable, 3e-5 of the coupling of
+the layers' static shape, and no gain changes its decay.) Ties go to the larger k_I. The exact zero-order-hold discretisation of the
 continuous plant is printed beside it (it differs from Newmark's only for modes near the Nyquist
 frequency).
 """
@@ -31,7 +36,6 @@ import math
 
 import numpy as np
 
-from fmu_controller.laws import default_gains
 from fmu_controller.robust import QuasiStaticModel
 from fmu_plant import PipeModel, PlantParameters
 from fmu_plant.analysis import linearize, steady_state
@@ -43,15 +47,6 @@ LAYOUTS = {
 }
 H = 1e-3
 MARGIN_SCALES = (0.3, 1.3)  # the feedback must stay stable scaled by these (saturation lowers the gain)
-
-
-def base_gains(layout: str, n: int = 3):
-    """(K_D, K_D Lambda) 2n-vectors the scales multiply (module docstring)."""
-    if layout == "seed":
-        g = default_gains(n)["adaptive_robust"]
-        return np.array(g["K_D"]), np.array(g["K_D"]) * np.array(g["Lambda"])
-    kd = np.array([1e-9] * n + [1.0] * n)
-    return kd, np.array([1e-9] * n + [1.0] * n)
 
 
 def newmark_map(M, C, K, B, h):
@@ -84,9 +79,14 @@ class Case:
 
     def __init__(self, params: PlantParameters, n: int = 3, basis: str = "auto"):
         model = PipeModel(params, n, basis)
+        self.basis = model.basis
         M, C, K = linearize(model, steady_state(model))
         self.m = model.ndof
         self.maps = {"newmark": newmark_map(M, C, K, model.K_pea, H), "zoh": zoh_map(M, C, K, model.K_pea, H)}
+        ev = np.linalg.eigvals(np.block([[np.zeros((self.m, self.m)), np.eye(self.m)],
+                                         [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]]))
+        # the objective's band: up to 3 times the lowest oscillation frequency (the first bending mode)
+        self.band = 3.0 * float(np.min(np.abs(ev.imag[np.abs(ev.imag) > 1e-6])))
         qs = QuasiStaticModel.from_model(model)
         _, Q_v, _, b = qs.solve(params.omega, 0.0)
         self.u = b / (b @ b)
@@ -94,8 +94,9 @@ class Case:
         self.tip = qs.tip
         self.K_pinv = np.linalg.pinv(model.K_pea)
 
-    def decay(self, K_D, KL, k_I, rho=0.0, which="newmark"):
-        """Slowest decay rate (1/s; < 0 decays) of the lateral and integral modes of the closed loop."""
+    def decay(self, K_D, KL, k_I, rho=0.0, which="newmark", band=False):
+        """Slowest decay rate (1/s; < 0 decays) of the lateral and integral modes of the closed loop (with
+        ``band``: only those below ``self.band`` rad/s, the first bending mode and the integral's)."""
         Ad, Bd = self.maps[which]
         m, h = self.m, H
         KD = np.diag(K_D + rho)
@@ -124,6 +125,8 @@ class Case:
                 continue  # an axial mode
             if abs(z - 1.0) < 1e-12:
                 continue  # the q_s-delay state (xi1) alone at k_I = 0
+            if band and abs(np.angle(z)) / h > self.band:
+                continue
             worst = max(worst, math.log(abs(z)) / h)
         return worst
 
@@ -133,30 +136,52 @@ def cases_of(layout: str, n: int = 3, basis: str = "auto"):
             for conf in LAYOUTS[layout] for om, U in CASES]
 
 
+AXIAL = (1e-9, 1e-9)  # K_D, K_D Lambda on the stretch coordinates: the law leaves the axial motion alone
+GRID = {  # stage 1: uniform lateral gains (collocated on the layers); stage 2: the weights near the best
+    "s_d": tuple(10.0 ** np.arange(-2.0, 6.01, 0.5)),  # N s/m (the patch basis needs ~1e4 times the seed's)
+    "s_p": (1e-6,) + tuple(10.0 ** np.arange(-1.0, 7.01, 0.5)),  # N/m
+    "a": (0.1, 0.3, 1.0, 3.0, 10.0),  # weights of lateral coordinates 2..n relative to the first
+    "k_I": (0.3, 1.0, 3.0, 10.0, 30.0),  # 1/s
+}
+
+
+def gains(n: int, s_d: float, s_p: float, weights) -> tuple[np.ndarray, np.ndarray]:
+    """(K_D, K_D Lambda) 2n-vectors: axial AXIAL, lateral s_d w, s_p w with w = [1, weights...]."""
+    w = np.r_[1.0, np.broadcast_to(np.asarray(weights, float), (n - 1,))]
+    return np.r_[np.full(n, AXIAL[0]), s_d * w], np.r_[np.full(n, AXIAL[1]), s_p * w]
+
+
 def search(layout: str, rho_max: float = 0.03, n: int = 3, basis: str = "auto", verbose: bool = True):
     cases = cases_of(layout, n, basis)
-    kd0, kl0 = base_gains(layout, n)
-    lateral = np.arange(2 * n) >= n
     best = None
-    s_d_grid = [0.3, 1.0, 3.0] if layout == "seed" else [0.3, 1.0, 2.0, 3.0, 4.0]
-    s_p_grid = [0.0, 0.3, 1.0, 3.0] if layout == "seed" else [0.0, 10.0, 30.0, 100.0, 300.0]
-    for s_d, s_p, k_I in itertools.product(s_d_grid, s_p_grid, [0.3, 1.0, 3.0, 10.0, 30.0]):
-        K_D = np.where(lateral, s_d * kd0, kd0)
-        KL = np.where(lateral, np.maximum(s_p * kl0, 1e-9 * K_D), kl0)
-        worst = max(c.decay(K_D, KL, k_I, rho) for c in cases for rho in (0.0, rho_max))
+
+    def consider(s_d, s_p, weights, k_I):
+        nonlocal best
+        K_D, KL = gains(n, s_d, s_p, weights)
         margin = max(c.decay(f * K_D, f * KL, k_I) for c in cases for f in MARGIN_SCALES)
-        if margin >= 0.0:
-            worst = math.inf  # not stable for every feedback scaling of MARGIN_SCALES
+        if margin >= 0.0:  # not stable for every feedback scaling of MARGIN_SCALES
+            return
+        worst = float(np.mean([max(c.decay(K_D, KL, k_I, rho, band=True) for rho in (0.0, rho_max)) for c in cases]))
         key = (round(worst, 3), -k_I)
         if verbose:
-            print(f"s_d {s_d:5g}  s_p {s_p:5g}  k_I {k_I:5g}: worst decay rate {worst:+.3f} 1/s "
-                  f"(margin check {margin:+.3f})", flush=True)
+            print(f"s_d {s_d:8.3g}  s_p {s_p:8.3g}  weights {weights}  k_I {k_I:5g}: mean decay rate "
+                  f"{worst:+.3f} 1/s (margin check {margin:+.3f})", flush=True)
         if best is None or key < best[0]:
-            best = (key, s_d, s_p, k_I, K_D, KL)
-    _, s_d, s_p, k_I, K_D, KL = best
-    zoh = max(c.decay(K_D, KL, k_I, 0.0, "zoh") for c in cases)
-    return {"s_d": s_d, "s_p": s_p, "k_I": k_I, "K_D": K_D, "Lambda": KL / K_D,
-            "worst_decay": best[0][0], "worst_decay_zoh": zoh}
+            best = (key, s_d, s_p, weights, k_I, K_D, KL)
+
+    ones = (1.0,) * (n - 1)
+    for s_d, s_p, k_I in itertools.product(GRID["s_d"], GRID["s_p"], GRID["k_I"]):
+        consider(s_d, s_p, ones, k_I)
+    if best is None:
+        raise SystemExit(f"no stable candidate on the grid for layout {layout}")
+    _, s_d0, s_p0, _, _, _, _ = best
+    for f_d, f_p, weights, k_I in itertools.product((0.5, 1.0, 2.0), (0.5, 1.0, 2.0),
+                                                    itertools.product(GRID["a"], repeat=n - 1), GRID["k_I"]):
+        consider(f_d * s_d0, f_p * s_p0, weights, k_I)
+    _, s_d, s_p, weights, k_I, K_D, KL = best
+    zoh = float(np.mean([c.decay(K_D, KL, k_I, 0.0, "zoh", band=True) for c in cases]))
+    return {"s_d": s_d, "s_p": s_p, "weights": weights, "k_I": k_I, "K_D": K_D, "Lambda": KL / K_D,
+            "mean_decay": best[0][0], "mean_decay_zoh": zoh, "basis": cases[0].basis}
 
 
 def main(argv=None) -> int:
@@ -166,8 +191,9 @@ def main(argv=None) -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     r = search(args.layout, args.rho_max, verbose=not args.quiet)
-    print(f"\nlayout {args.layout}: s_d = {r['s_d']:g}, s_p = {r['s_p']:g}, k_I = {r['k_I']:g} 1/s; worst decay rate "
-          f"{r['worst_decay']:+.3f} 1/s (Newmark), {r['worst_decay_zoh']:+.3f} 1/s (exact zero-order hold)")
+    print(f"\nlayout {args.layout} ({r['basis']} basis): s_d = {r['s_d']:g}, s_p = {r['s_p']:g}, weights {r['weights']}, "
+          f"k_I = {r['k_I']:g} 1/s; mean decay rate "
+          f"{r['mean_decay']:+.3f} 1/s (Newmark), {r['mean_decay_zoh']:+.3f} 1/s (exact zero-order hold)")
     print("K_D    =", np.array2string(r["K_D"], precision=6, separator=", "))
     print("Lambda =", np.array2string(r["Lambda"], precision=6, separator=", "))
     return 0
