@@ -340,12 +340,12 @@ _BUILTIN_GAINS = {
         "seed": {
             "K_D": {"axial": 1e-09, "lateral": [6324.555, 632.4555, 632.4555]},
             "Lambda": {"axial": 1.0, "lateral": 7.905694e-11},
-            "k_I": 0.3, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 100.0,
+            "k_I": 0.3, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 400.0,
         },
         "layers-1m": {
             "K_D": {"axial": 1e-09, "lateral": [6324.555, 632.4555, 1897.367]},
             "Lambda": {"axial": 1.0, "lateral": 7.905694e-11},
-            "k_I": 3.0, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 100.0,
+            "k_I": 3.0, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 400.0,
         },
     },
 }

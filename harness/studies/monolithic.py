@@ -9,7 +9,8 @@ co-simulation's with a fixed communication step h (zero-order hold, Jacobi order
     law:           law.advance(t_k + h, q_k, qd_k)          (its inputs held over the step too)
 
 Laws with ``needs_hub`` also get the hub's Omega(t_k), Omega_dot(t_k) (the plant's outputs of the same
-names in the co-simulation) as the last two arguments of ``output`` and ``advance``.
+names in the co-simulation) as the last two arguments of ``output`` and ``advance``; laws with
+``needs_sensors`` get the sensor voltages v_s(q_k) instead of q_k, qd_k (and the hub motion).
 
 The recorded ``v_a`` at t_k is the voltage held over [t_k, t_k + h).
 """
@@ -83,11 +84,16 @@ def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, 
     omega, t_spin, profile = p.omega, p.t_spinup, p.spinup_profile
     output, advance, pstep = law.output, law.advance, plant.step
     needs_hub = getattr(law, "needs_hub", False)  # laws that read Omega, Omega_dot (plant outputs too)
+    needs_sensors = getattr(law, "needs_sensors", False)  # laws that read v_s, Omega, Omega_dot only
     for k in range(n_steps + 1):
         t = k * step
         q, qd = plant.q, plant.qd
         hub = hub_motion(t, omega, t_spin, profile)
-        v = output(q, qd, hub[1], hub[2]) if needs_hub else output(q, qd)
+        if needs_sensors:
+            v_s = model.sensor_voltages(q)
+            v = output(v_s, hub[1], hub[2])
+        else:
+            v = output(q, qd, hub[1], hub[2]) if needs_hub else output(q, qd)
         if k % every == 0:
             rec_t[j] = t
             rec_q[j] = q
@@ -99,7 +105,9 @@ def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, 
             break
         for _ in range(n_sub):
             pstep(h_sub, v)
-        if needs_hub:
+        if needs_sensors:
+            advance(t + step, v_s, hub[1], hub[2])
+        elif needs_hub:
             advance(t + step, q, qd, hub[1], hub[2])
         else:
             advance(t + step, q, qd)
