@@ -20,10 +20,13 @@ agree. Kalman filter on x = [q, qd] (2n + 2n), per step::
     law:             v_a = law.output(q, qd, Om, Omd)        (the default law, fmu_controller/robust.py)
     predict:         x^- = F x + G (P - K_pea v_a),  P^- = F P F^T + G Q G^T
 
-with H' = [H, 0]. Assumed noise (parameters): sensor noise ``sigma_s`` (V, standard deviation, the same
-on every channel, white at the communication step); process noise ``sigma_f`` (N, standard deviation of an
-unmodelled generalised force per coordinate, white, held over a step). The initial state is the rest,
-x = 0, with covariance ``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2)``.
+with H' = [H, 0]. Assumed noise (parameters): sensor noise of standard deviation
+sqrt(sigma_s^2 + (sigma_rel v_s)^2) on each channel, white at the communication step (defaults sigma_s =
+1e-3 V, sigma_rel = 0.01: 1 % of the signal; the layers read ~1 V with stiff layers, ~2 kV open-circuit in
+seed-appendix); process noise ``sigma_f`` (N, standard deviation of an unmodelled generalised force per
+coordinate, white, held over a step; default 1 N, which makes the filter follow the sensors closely). The initial state is the rest,
+x = 0, with covariance ``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2)`` (default sigma_q0 = 1e-8 m: the
+pipe starts at rest).
 
 State: the law's state, x (4n), P (4n x 4n), the hub values of the last step. The time-varying filter costs
 a handful of (4n x 4n) products per step.
@@ -93,8 +96,8 @@ class SensorBasedLaw(ControlLaw):
 
     needs_sensors = True
 
-    def __init__(self, dynamics: NominalDynamics, law: FeedforwardAdaptiveRobustLaw, sigma_s=1.0, sigma_f=1e-3,
-                 sigma_q0=1e-4, h=1e-3):
+    def __init__(self, dynamics: NominalDynamics, law: FeedforwardAdaptiveRobustLaw, sigma_s=1e-3, sigma_rel=0.01,
+                 sigma_f=1.0, sigma_q0=1e-8, h=1e-3):
         if not isinstance(dynamics, NominalDynamics):
             _reject("dynamics", dynamics, "a NominalDynamics")
         if not isinstance(law, FeedforwardAdaptiveRobustLaw) or law.ndof != dynamics.m:
@@ -103,12 +106,12 @@ class SensorBasedLaw(ControlLaw):
         self.dyn, self.law = dynamics, law
         self.v_max = law.v_max
         self.sigma_s = _positive_scalar("sigma_s", sigma_s)
+        self.sigma_rel = _positive_scalar("sigma_rel", sigma_rel, allow_zero=True)
         self.sigma_f = _positive_scalar("sigma_f", sigma_f, allow_zero=True)
         self.sigma_q0 = _positive_scalar("sigma_q0", sigma_q0)
         self.h = _positive_scalar("h", h)
         m = dynamics.m
         self.Hx = np.hstack([dynamics.H, np.zeros_like(dynamics.H)])
-        self.R = np.eye(self.n_channels) * self.sigma_s**2
         self.reset(0.0)
 
     def reset(self, t0: float = 0.0) -> None:
@@ -133,7 +136,7 @@ class SensorBasedLaw(ControlLaw):
         if self._post is not None and self._post[0] == key:
             return self._post[1], self._post[2]
         Hx, P = self.Hx, self.P_pred
-        S = Hx @ P @ Hx.T + self.R
+        S = Hx @ P @ Hx.T + np.diag(self.sigma_s**2 + (self.sigma_rel * v_s) ** 2)  # R of this measurement
         K = np.linalg.solve(S, Hx @ P).T
         x = self.x_pred + K @ (v_s - Hx @ self.x_pred)
         P = P - K @ Hx @ P
