@@ -58,8 +58,8 @@ def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = N
             _curves(ax, series, twin, col, 1e3, label, twin_label)
             ax.set_ylabel(f"{col} (mm)")
             ax.grid(alpha=0.3)
-        axes[0, 0].set_title(f"{what} generalised coordinates (basis functions: large and cancelling in the seed "
-                             "basis; see the tip deflection)", fontsize=7)
+        axes[0, 0].set_title(f"{what} generalised coordinates\n(in the seed basis large and cancelling: read the tip "
+                             "deflection)", fontsize=8)
         axes[0, 0].legend(fontsize=8)
         axes[-1, 0].set_xlabel("time (s)")
         save(fig, name)
