@@ -24,7 +24,7 @@ from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 from fmu_common.ports import Enumeration
 
 from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, default_law_gains, nominal_actuator_matrix
-from .robust import FeedforwardAdaptiveRobustLaw, nominal_quasi_static
+from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel, nominal_quasi_static
 
 #: The nominal plant parameters the actuator matrix K_pea depends on (r_in only for the r_in < r_out check).
 NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "piezo_x0", "piezo_length", "piezo_width", "piezo_thickness",
@@ -60,11 +60,11 @@ class ControllerSlave(GuardedSlave):
         self._in_names = self._q_names + self._qd_names
 
     # -- ports ----------------------------------------------------------------------------------------
-    def define_ports(self):
-        n, nc = self.n_modes, PipeModel.N_CHANNELS
-        inputs = indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n)
+    def coordinate_ports(self) -> list[Port]:
+        """The inputs the law reads besides the hub motion: the plant's generalised coordinates and rates."""
+        n = self.n_modes
         ports = []
-        for name in inputs:
+        for name in indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n):
             coord = name.split("[")[0]
             rate = coord.endswith("_dot")
             what = "stretch s" if coord.startswith("q1") else "lateral deflection w2"
@@ -73,6 +73,12 @@ class ControllerSlave(GuardedSlave):
                               group="Inputs", description=(
                                   f"{'Rate of the p' if rate else 'P'}lant's generalised coordinate "
                                   f"{name.replace('_dot', '')} of the {what}; connect RotatingPipe.{name}{used}")))
+        return ports
+
+    def define_ports(self):
+        nc = PipeModel.N_CHANNELS
+        ports = self.coordinate_ports()
+        inputs = [p.name for p in ports]
         for name, unit, text in self.hub_inputs():
             ports.append(Port(name, "Real", "input", "continuous", unit=unit, start=0.0, group="Inputs",
                               description=f"{text}; connect RotatingPipe.{name}"))
@@ -145,8 +151,7 @@ class ControllerSlave(GuardedSlave):
         self._law, self._preview, self._v = law, None, None
 
     def step(self, t, h):
-        q, qd = self._inputs()
-        self._law.advance(t + h, q, qd, *self._hub())
+        self._law.advance(t + h, *self._inputs(), *self._hub())
         self._v = None
 
     fast_inputs = True  # inputs have no range: the default accept_inputs (finite) is check_value's test
@@ -328,3 +333,74 @@ class PassiveControllerSlave(ControllerSlave):
 
     def make_law(self):
         return PassiveLaw(PipeModel.N_CHANNELS)
+
+
+class SensorControllerSlave(AdaptiveRobustControllerSlave):
+    """The default law on a Kalman estimate from the sensor voltages (fmu_controller/observer.py): inputs v_s[k],
+    Omega, Omega_dot only. The filter and the law use the controller's own nominal model (``auto`` basis, n = 3),
+    so the controller does not depend on the plant's basis or number of modes."""
+
+    description = ("Sensor-based piezo controller: a Kalman filter on the controller's own nominal model estimates the "
+                   "pipe's state from the sensor layers' voltages v_s and the hub motion (Omega, Omega_dot); the "
+                   "default law of AdaptiveRobustController (feedforward of the hub motion, integral action, voltage "
+                   "budget, the seed's adaptive-robust feedback) acts on the estimate. Assumed sensor noise: standard "
+                   "deviation sqrt(sigma_s^2 + (sigma_rel v_s)^2) per channel. It does not read the plant's "
+                   "generalised coordinates and does not depend on the plant's basis")
+    nominal = STATIC_PARAMETERS + ("damping_beta",)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._in_names = indexed("v_s", PipeModel.N_CHANNELS)
+
+    def coordinate_ports(self):
+        return [Port(name, "Real", "input", "continuous", unit="V", start=0.0, group="Inputs",
+                     description=f"Voltage of sensing layer {k}; connect RotatingPipe.{name}")
+                for k, name in enumerate(indexed("v_s", PipeModel.N_CHANNELS), 1)]
+
+    def hub_inputs(self):
+        return [("Omega", "rad/s", "Hub angular velocity"), ("Omega_dot", "rad/s2", "Hub angular acceleration")]
+
+    def _hub(self):
+        return (self._values["Omega"], self._values["Omega_dot"])
+
+    def _inputs(self):
+        x = self._in
+        if x is None:
+            x = self._in = (np.array([self._values[name] for name in self._in_names]),)
+        return x
+
+    def inputs_changed(self, names, values):
+        self._v = None
+        k = len(self._in_names)
+        self._in = (np.array(values[:k]),) if names[:k] == self._in_names else None
+
+    def gain_ports(self):
+        ports = [p for p in super().gain_ports()
+                 if p.name != "law" and not p.name.startswith(("K_D[", "Lambda["))]
+        for name, value, low_open, text in (
+                ("sigma_s", 1e-3, True, "Assumed sensor noise floor (standard deviation, V)"),
+                ("sigma_rel", 0.01, False, "Assumed sensor noise relative to the signal (standard deviation / |v_s|)"),
+                ("sigma_f", 1.0, False, "Assumed process noise: standard deviation of an unmodelled generalised force "
+                                        "per coordinate (N)")):
+            port = Port(name, "Real", "parameter", "fixed", initial="exact", unit="V" if name == "sigma_s" else
+                        ("N" if name == "sigma_f" else None), start=value, low=0.0, low_open=low_open, group="Gains",
+                        description="")
+            port.description = f"{text}; accepted: {port.range_text()}"
+            ports.append(port)
+        return ports
+
+    def make_law(self):
+        from .observer import NominalDynamics, SensorBasedLaw
+
+        v = self._values
+        m = 2 * self.n_modes
+        params = plant_parameters(v, self.nominal)
+        model = PipeModel(params, self.n_modes)
+        law = FeedforwardAdaptiveRobustLaw(
+            QuasiStaticModel.from_model(model), params.v_max, K_D=self._vec("K_D_dev", m),
+            Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
+            K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
+            v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
+            eps_min=v["eps_min"], slew=v["slew"])
+        return SensorBasedLaw(NominalDynamics(model), law, sigma_s=v["sigma_s"], sigma_rel=v["sigma_rel"],
+                              sigma_f=v["sigma_f"])

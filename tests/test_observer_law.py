@@ -104,3 +104,38 @@ def test_bad_sensor_input_names_the_variable(model):
         sensor.output([0.0, math.nan], 1.0, 0.0)
     with pytest.raises(ControlLawError, match="sigma_s"):
         SensorBasedLaw(NominalDynamics(model), laws(model)[0], sigma_s=0.0)
+
+
+def test_sensor_controller_fmu_equals_the_pure_law(tmp_path_factory):
+    """SensorController FMU (inputs v_s, Omega, Omega_dot only) with the plant FMU, 0.3 s of a 1 s spin-up at
+    1 ms, stepped by hand: the voltages of SensorBasedLaw in the monolithic runner to round-off (the plant FMU's
+    hub values agree with the runner's to round-off only); the model description validates."""
+    from fmpy.validation import validate_fmu
+    from fmu_support import VA, Instance, built_fmus
+
+    from harness.studies.monolithic import run_monolithic
+
+    fmus = built_fmus(tmp_path_factory)
+    assert validate_fmu(str(fmus["SensorController"])) == []
+    params = PlantParameters(U=0.5, omega=1.0, t_spinup=1.0, piezo_stiffness=False)
+    model = PipeModel(params, 3)
+    _, sensor = laws(model, "seed")
+    ref = run_monolithic(None, sensor, model=model, stop_time=0.3)
+    plant = Instance(fmus["RotatingPipe"], "plant").initialize(U=0.5, omega=1.0, t_spinup=1.0, piezo_stiffness=False)
+    ctrl = Instance(fmus["SensorController"], "ctrl").initialize(U=0.5, piezo_stiffness=False)
+    assert not [v for v in ctrl.variables if v.startswith(("q1", "q2"))]
+    names = ["v_s[1]", "v_s[2]", "Omega", "Omega_dot"]
+    volts = []
+    for k in range(301):
+        ctrl.set_reals(names, plant.reals(names))
+        v = ctrl.reals(VA)
+        volts.append(v)
+        if k == 300:
+            break
+        plant.set_reals(VA, v)
+        plant.fmu.doStep(k * 1e-3, 1e-3)
+        ctrl.fmu.doStep(k * 1e-3, 1e-3)
+    np.testing.assert_allclose(np.array(volts), ref["v_a"], rtol=0, atol=1e-5 * params.v_max)
+    assert np.abs(ref["v_a"]).max() > 1.0
+    plant.close()
+    ctrl.close()

@@ -58,6 +58,8 @@ MODELS: dict[str, ModelSpec] = {m.name: m for m in (
     ModelSpec("AdaptiveRobustController", "fmu_controller.fmu", "AdaptiveRobustControllerSlave",
               ("fmu_common", "fmu_plant", "fmu_controller")),
     ModelSpec("PDController", "fmu_controller.fmu", "PDControllerSlave", ("fmu_common", "fmu_plant", "fmu_controller")),
+    ModelSpec("SensorController", "fmu_controller.fmu", "SensorControllerSlave",
+              ("fmu_common", "fmu_plant", "fmu_controller")),
     ModelSpec("PassiveController", "fmu_controller.fmu", "PassiveControllerSlave",
               ("fmu_common", "fmu_plant", "fmu_controller")),
 )}

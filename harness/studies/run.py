@@ -21,7 +21,7 @@ from harness.errors import FMUCallError, HarnessError, ScenarioError
 from harness.studies import metrics as metrics_mod
 from harness.studies.scenarios import Scenario, load
 
-PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
+PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController", "SensorController")
 
 
 @dataclass
