@@ -26,23 +26,32 @@ from fmu_common.ports import Enumeration
 from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, default_law_gains, nominal_actuator_matrix
 from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel, nominal_quasi_static
 
-#: The nominal plant parameters the actuator matrix K_pea depends on (r_in only for the r_in < r_out check).
-NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "piezo_x0", "piezo_length", "piezo_width", "piezo_thickness",
-                      "piezo_e31", "v_max")
-#: The default law's quasi-static model needs the whole static plant (not the hub profile, not the damping).
-STATIC_PARAMETERS = NOMINAL_PARAMETERS + ("EI", "rho", "r_hub", "rho_fluid", "U", "m_tip", "piezo_E", "piezo_rho",
-                                          "piezo_eps33", "piezo_stiffness", "end_velocity")
 LAW = Enumeration("ControlLaw", ("feedforward", "seed"), (
     "default: the seed's adaptive-robust feedback on the deviation from the nominal quasi-static state, with "
     "feedforward of the hub motion, integral action, anti-windup, a voltage budget and bounded adaptation "
     "(fmu_controller/robust.py, docs/control.md)",
     "the seed's law exactly as corrected in docs/control.md (Eqs. 20-29; fmu_controller/laws.py)"))
+#: The nominal plant parameters the actuator matrix K_pea and the coordinates depend on. In the patch basis the
+#: trial functions are the modes of the stepped structure, so the coordinates q that the gains act on depend on
+#: its stiffness and mass (EI, rho, r_in, rho_fluid, m_tip, the layers' E, density and piezo_stiffness), not only
+#: on the patch geometry: a controller whose nominal structure differs from the plant's reads the plant's q as
+#: other shapes (model error; set both from the same values, as the scenarios' "parameters" do).
+NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "EI", "rho", "rho_fluid", "m_tip", "piezo_x0", "piezo_length",
+                      "piezo_width", "piezo_thickness", "piezo_E", "piezo_rho", "piezo_e31", "piezo_stiffness",
+                      "v_max")
+#: The default law's quasi-static model needs the whole static plant (not the hub profile, not the damping).
+STATIC_PARAMETERS = NOMINAL_PARAMETERS + ("r_hub", "U", "piezo_eps33", "end_velocity")
 
 
 class ControllerSlave(GuardedSlave):
     """Common part: plant-state inputs, voltage outputs, nominal plant parameters, the law's state."""
 
     n_modes: ClassVar[int] = 3
+    #: The basis of the plant coordinates the gains and the nominal K_pea are for (resolved, never ``auto``);
+    #: fixed per build like n_modes. Controllers that carry gains publish both as constants.
+    basis: ClassVar[str] = "patch"
+    #: False for a controller that does not read the plant's coordinates (it publishes no basis, n_modes)
+    reads_coordinates: ClassVar[bool] = True
     expected_errors = (ValueError, PlantError)
     feedthrough: ClassVar[bool] = True
     nominal: ClassVar[tuple[str, ...]] = NOMINAL_PARAMETERS
@@ -99,6 +108,16 @@ class ControllerSlave(GuardedSlave):
                 if p.group == "Nominal plant parameters":
                     p.description = f"Nominal plant: {p.description}"
         ports += self.gain_ports()
+        if self.nominal and self.reads_coordinates:  # a full-state controller: say which coordinates its gains are for
+            ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
+                              group="Gains", description=(
+                                  f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
+                                  f"nominal actuator matrix are for: {self.basis!r}; the plant's constant basis "
+                                  "must be the same (the harness checks it before time zero)")))
+            ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=self.n_modes,
+                              group="Gains", description=(
+                                  f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
+                                  "the plant's constant n_modes must be the same")))
         return ports
 
     def gain_ports(self) -> list[Port]:
@@ -135,7 +154,7 @@ class ControllerSlave(GuardedSlave):
 
     def _actuator_matrix(self):
         params = plant_parameters(self._values, self.nominal)
-        return nominal_actuator_matrix(params, self.n_modes), params.v_max
+        return nominal_actuator_matrix(params, self.n_modes, self.basis), params.v_max
 
     def _inputs(self):
         x = self._in
@@ -236,8 +255,8 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
         return (self._values["Omega"], self._values["Omega_dot"])
 
     def gain_ports(self):
-        g = default_gains(self.n_modes)["adaptive_robust"]
-        f = default_law_gains(self.n_modes, "seed")
+        g = default_gains(self.n_modes, self.basis)["adaptive_robust"]
+        f = default_law_gains(self.n_modes, "seed", self.basis)
         m = 2 * self.n_modes
         c = self.coordinate
         ports = [Port("law", "Enumeration", "parameter", "fixed", initial="exact", start=1, enumeration=LAW,
@@ -296,7 +315,7 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
                                      mu0=self._vec("mu0", 3))
         params = plant_parameters(v, self.nominal)
         return FeedforwardAdaptiveRobustLaw(
-            nominal_quasi_static(params, self.n_modes), params.v_max, K_D=self._vec("K_D_dev", m),
+            nominal_quasi_static(params, self.n_modes, self.basis), params.v_max, K_D=self._vec("K_D_dev", m),
             Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
             K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
             v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
@@ -310,7 +329,7 @@ class PDControllerSlave(ControllerSlave):
                    "saturated at v_max")
 
     def gain_ports(self):
-        g = default_gains(self.n_modes)["pd"]
+        g = default_gains(self.n_modes, self.basis)["pd"]
         c = self.coordinate
         ports = self._vector("kp", g["kp"], "N/m", lambda k: f"Proportional gain on coordinate {c(k)}",
                              tunable=True, low_open=False)
@@ -347,6 +366,7 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
                    "deviation sqrt(sigma_s^2 + (sigma_rel v_s)^2) per channel. It does not read the plant's "
                    "generalised coordinates and does not depend on the plant's basis")
     nominal = STATIC_PARAMETERS + ("damping_beta",)
+    reads_coordinates = False  # its own model's basis (``basis``) is internal: any plant basis and n will do
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -395,7 +415,7 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
         v = self._values
         m = 2 * self.n_modes
         params = plant_parameters(v, self.nominal)
-        model = PipeModel(params, self.n_modes)
+        model = PipeModel(params, self.n_modes, self.basis)
         law = FeedforwardAdaptiveRobustLaw(
             QuasiStaticModel.from_model(model), params.v_max, K_D=self._vec("K_D_dev", m),
             Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],

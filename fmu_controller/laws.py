@@ -28,7 +28,8 @@ Adaptive-robust law (seed Eqs. 20-29, corrected as in DESIGN.md section 3)::
 Internal states are integrated exactly for inputs held constant over a step (zero-order hold, as in a
 co-simulation step): eps analytically from the reset time, mu_hat by the exact integral of a constant
 rate. Gains K_D, Lambda are scalars or per-coordinate vectors (diagonal matrices), gamma a scalar or a
-3-vector (diagonal). The defaults come from ``fmu_controller/data/gains.json`` (``default_gains``).
+3-vector (diagonal). The defaults come from ``fmu_controller/data/gains.json`` (``default_gains``), one set per basis and n:
+gains act on the coordinates of one trial-function basis.
 """
 from __future__ import annotations
 
@@ -40,10 +41,22 @@ from pathlib import Path
 import numpy as np
 
 GAINS_FILE = Path(__file__).with_name("data") / "gains.json"
+#: The file's content when this module was imported. Inside an FMU the module's directory is the importer's
+#: extraction directory, which may be gone when a later instance of the same FMU reuses the loaded module.
+_GAINS_AT_IMPORT = GAINS_FILE.read_text() if GAINS_FILE.is_file() else None
+
+
+def _gains_data() -> dict:
+    try:
+        return json.loads(GAINS_FILE.read_text())
+    except FileNotFoundError:
+        if _GAINS_AT_IMPORT is None:
+            raise ControlLawError(f"the gains file {GAINS_FILE} is missing") from None
+        return json.loads(_GAINS_AT_IMPORT)
 
 __all__ = [
     "ControlLawError", "ControlLaw", "PassiveLaw", "PDLaw", "AdaptiveRobustLaw",
-    "nominal_actuator_matrix", "default_gains", "default_law_gains", "GAINS_FILE",
+    "nominal_actuator_matrix", "default_gains", "default_law_gains", "gain_sets", "GAINS_FILE",
 ]
 
 
@@ -212,14 +225,14 @@ class _PinvLaw(ControlLaw):
 class PDLaw(_PinvLaw):
     """v_a = sat(pinv(K_pea) (kp q + kd qd)): generalised force -P (kp q + kd qd), restoring and dissipative.
 
-    kp (N/m), kd (N s/m): scalars or per-coordinate vectors (length 2n), >= 0.
+    kp (N/m), kd (N s/m): scalars or per-coordinate vectors (length 2n), >= 0; defaults for ``basis``.
     """
 
-    def __init__(self, K_pea, v_max=200.0, kp=None, kd=None):
+    def __init__(self, K_pea, v_max=200.0, kp=None, kd=None, basis="auto"):
         super().__init__(K_pea, v_max)
         n = self.ndof // 2
-        if kp is None or kd is None:
-            d = default_gains(n)["pd"]
+        if kp is None or kd is None:  # defaults for the coordinates of ``basis`` (K_pea must be in it too)
+            d = default_gains(n, basis)["pd"]
             kp = d["kp"] if kp is None else kp
             kd = d["kd"] if kd is None else kd
         self.kp = _diag_gain("kp", kp, self.ndof, allow_zero=True)
@@ -242,16 +255,17 @@ class AdaptiveRobustLaw(_PinvLaw):
       epsilon0   > 0: initial boundary-layer width eps(t0) of the robust term
       K_epsilon  (1/s) >= 0: eps decays as epsilon0 exp(-K_epsilon (t - t0)) (0: constant eps)
       mu0        3-vector >= 0: initial bound estimates mu_hat(t0) = [delta0, delta1, delta2]
+      basis      the basis whose default gains fill the arguments not given (K_pea must be in the same basis)
     State: t, t0, mu_hat (3,), eps.
     """
 
     def __init__(self, K_pea, v_max=200.0, K_D=None, Lambda=None, gamma=None, epsilon0=None,
-                 K_epsilon=None, mu0=None):
+                 K_epsilon=None, mu0=None, basis="auto"):
         super().__init__(K_pea, v_max)
         m = self.ndof
         given = dict(K_D=K_D, Lambda=Lambda, gamma=gamma, epsilon0=epsilon0, K_epsilon=K_epsilon, mu0=mu0)
         if any(v is None for v in given.values()):
-            d = default_gains(m // 2)["adaptive_robust"]
+            d = default_gains(m // 2, basis)["adaptive_robust"]  # K_pea must be in ``basis`` too
             given = {k: (d[k] if v is None else v) for k, v in given.items()}
         self.K_D = _diag_gain("K_D", given["K_D"], m)
         self.Lambda = _diag_gain("Lambda", given["Lambda"], m)
@@ -311,44 +325,11 @@ class AdaptiveRobustLaw(_PinvLaw):
 
 
 # ---------------------------------------------------------------------------------------------------
-def nominal_actuator_matrix(params, n_modes: int = 3) -> np.ndarray:
-    """K_pea (2n, N) of the controller's own nominal plant, ``PipeModel(params, n_modes).K_pea``."""
+def nominal_actuator_matrix(params, n_modes: int = 3, basis: str = "auto") -> np.ndarray:
+    """K_pea (2n, N) of the controller's own nominal plant, ``PipeModel(params, n_modes, basis).K_pea``."""
     from fmu_plant.model import PipeModel  # the only plant import: the nominal model's actuator matrix
 
-    return PipeModel(params, n_modes).K_pea.copy()
-
-
-#: Same numbers as fmu_controller/data/gains.json (a test keeps them equal); used when the file is
-#: not shipped next to this module (e.g. inside an FMU that bundles only the .py files).
-_BUILTIN_GAINS = {
-    "n_modes": 3,
-    "basis": "seed",
-    "adaptive_robust": {
-        "K_D": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
-        "Lambda": {"axial": 0.00021, "lateral": [3.365817, 0.62882, 2.556015]},
-        "gamma": [2.0e-4, 6.0e-5, 2.0e-5],
-        "epsilon0": 0.5,
-        "K_epsilon": 0.05,
-        "mu0": [0.005, 0.0, 0.0],
-    },
-    "pd": {
-        "kp": {"axial": 4.1622e-07, "lateral": [14.939744, 1.092969, 2.890293]},
-        "kd": {"axial": 0.001982, "lateral": [4.438668, 1.738127, 1.130781]},
-    },
-    "feedforward": {
-        "basis": "patch",
-        "seed": {
-            "K_D": {"axial": 1e-09, "lateral": [6324.555, 632.4555, 632.4555]},
-            "Lambda": {"axial": 1.0, "lateral": 7.905694e-11},
-            "k_I": 0.3, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 400.0,
-        },
-        "layers-1m": {
-            "K_D": {"axial": 1e-09, "lateral": [6324.555, 632.4555, 1897.367]},
-            "Lambda": {"axial": 1.0, "lateral": 7.905694e-11},
-            "k_I": 3.0, "v_fb_max": 200.0, "k_leak": 0.1, "mu_max": [0.03, 1.0, 1.0], "eps_min": 0.001, "slew": 400.0,
-        },
-    },
-}
+    return PipeModel(params, n_modes, basis).K_pea.copy()
 
 
 def _expand(value, n):
@@ -366,42 +347,56 @@ def _expand(value, n):
     return np.array(value, dtype=float) if isinstance(value, list) else value
 
 
-def default_law_gains(n_modes: int = 3, layout: str = "seed") -> dict:
-    """Gains of the default law (``fmu_controller.robust``) tuned by tools/tune_controller.py for a layout.
-
-    ``layout``: "seed" (the 0.4-0.6 m patch, both plant configurations; the FMU's defaults) or "layers-1m"
-    (full-length layers). They act on the coordinates of the basis ``default_gains(raw=True)["feedforward"]
-    ["basis"]`` (the patch basis, the plant's ``auto``) at n = 3. Returns K_D, Lambda as 2n-vectors and k_I, v_fb_max, k_leak, mu_max, eps_min;
-    gamma, epsilon0, K_epsilon and mu0 are the seed law's (``default_gains``).
-    """
-    data = default_gains(n_modes, raw=True)
-    layouts = {k: v for k, v in data["feedforward"].items() if k != "basis"}
-    if layout not in layouts:
-        raise ControlLawError(f"layout = {layout!r} has no tuned gains; accepted: {', '.join(sorted(layouts))}")
-    default_gains(n_modes)  # the mode-count check
-    n = data["n_modes"]
-    return {k: _expand(v, n) for k, v in layouts[layout].items() if not k.startswith("_")}
+def gain_sets() -> list[tuple[str, int]]:
+    """(basis, n_modes) of every tuned set in ``fmu_controller/data/gains.json``."""
+    return [(g["basis"], int(g["n_modes"])) for g in _gains_data()["sets"]]
 
 
-def default_gains(n_modes: int = 3, raw: bool = False) -> dict:
-    """The tuned gains of ``fmu_controller/data/gains.json`` (one set for the seed's four cases, both
-    plant configurations).
+def default_gains(n_modes: int = 3, basis: str = "auto", raw: bool = False) -> dict:
+    """The tuned gains of ``fmu_controller/data/gains.json`` for the coordinates of (basis, n_modes).
 
     Returns ``{"adaptive_robust": {K_D, Lambda, gamma, epsilon0, K_epsilon, mu0}, "pd": {kp, kd}}``
-    with the per-coordinate gains as 2n-vectors ``[axial (q1), lateral (q2)]``; ``raw=True`` returns
-    the file's content as is. The gains act on the generalised coordinates of the seed basis (Eq. 43)
-    and were tuned for n = 3 (the paper's and the build's default); other n need their own gains.
+    with the per-coordinate gains as 2n-vectors ``[axial (q1), lateral (q2)]``; ``raw=True`` returns the
+    file's set as is. ``basis`` is resolved as the plant resolves it (``auto`` is the patch basis). The
+    gains act on the generalised coordinates of that basis, so another basis or n needs its own set:
+    ``python tools/tune_gains.py --basis NAME --modes N --write`` tunes and adds one.
     """
+    from fmu_plant.basis import resolve_basis  # names only; no model is built here
+
     try:
-        data = json.loads(GAINS_FILE.read_text())
-    except FileNotFoundError:
-        data = copy.deepcopy(_BUILTIN_GAINS)
-    if raw:
-        return data
-    if n_modes != data["n_modes"]:
+        resolved = resolve_basis(basis)
+    except ValueError as exc:
+        raise ControlLawError(str(exc)) from None
+    data = _gains_data()
+    for entry in data["sets"]:
+        if entry["basis"] == resolved and entry["n_modes"] == n_modes:
+            break
+    else:
+        have = ", ".join(f"basis {g['basis']!r} with n_modes = {g['n_modes']}" for g in data["sets"])
         raise ControlLawError(
-            f"n_modes = {n_modes!r} has no tuned default gains; accepted: {data['n_modes']} (the gains act on "
-            f"the seed-basis coordinates of that model) - pass K_D, Lambda, ... (or kp, kd) explicitly")
-    n = data["n_modes"]
-    return {law: {k: _expand(v, n) for k, v in data[law].items() if not k.startswith("_")}
+            f"basis {resolved!r} with n_modes = {n_modes!r} has no tuned default gains; accepted: {have} (the gains "
+            f"act on that model's generalised coordinates) - tune a set with python tools/tune_gains.py --basis "
+            f"{resolved} --modes {n_modes} --write, or pass K_D, Lambda, ... (or kp, kd) explicitly")
+    if raw:
+        return copy.deepcopy(entry)
+    n = int(entry["n_modes"])
+    return {law: {k: _expand(v, n) for k, v in entry[law].items() if not k.startswith("_")}
             for law in ("adaptive_robust", "pd")}
+
+
+def default_law_gains(n_modes: int = 3, layout: str = "seed", basis: str = "auto") -> dict:
+    """Gains of the default law (``fmu_controller.robust``) tuned by tools/tune_controller.py for a patch layout.
+
+    ``layout``: "seed" (the 0.4-0.6 m patch, both plant configurations; the FMU's defaults) or "layers-1m"
+    (full-length layers); they act on the coordinates of (basis, n_modes), from the ``feedforward`` entry of
+    that set in gains.json. Returns K_D, Lambda as 2n-vectors and k_I, v_fb_max, k_leak, mu_max, eps_min, slew;
+    gamma, epsilon0, K_epsilon and mu0 are the seed law's of the same set (``default_gains``).
+    """
+    entry = default_gains(n_modes, basis, raw=True)
+    layouts = {k: v for k, v in entry.get("feedforward", {}).items() if not k.startswith("_")}
+    if layout not in layouts:
+        raise ControlLawError(
+            f"layout = {layout!r} has no tuned default-law gains for basis {entry['basis']!r}, n_modes = {n_modes}; "
+            f"accepted: {', '.join(sorted(layouts)) or 'none (python tools/tune_controller.py tunes them)'}")
+    n = int(entry["n_modes"])
+    return {k: _expand(v, n) for k, v in layouts[layout].items()}
