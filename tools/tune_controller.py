@@ -24,7 +24,9 @@ lowers the effective gain; 30 % upward margin). Objective: the largest decay rat
 which carry the tip's response to the spin-up) whose eigenvector lies mainly in the lateral coordinates or the
 integral state; the axial modes, which the law does not act on, are left out. (The average, not the worst
 case: with the seed layout's stiff layers the first mode is nearly uncontrollable, 3e-5 of the coupling of
-the layers' static shape, and no gain changes its decay.) Ties go to the larger k_I. The exact zero-order-hold discretisation of the
+the layers' static shape, and no gain changes its decay.) Ties go to the larger k_I. Known weakness: the
+integral's own mode decays at about -k_I and is in the band, so on this grid the objective is capped by k_I
+(0.3 1/s for the seed layout); a search that scores the integral's mode apart would find faster feedback. The exact zero-order-hold discretisation of the
 continuous plant is printed beside it (it differs from Newmark's only for modes near the Nyquist
 frequency).
 """
