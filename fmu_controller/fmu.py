@@ -237,7 +237,8 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
     (the seed's Eqs. 20-29 exactly as corrected in docs/control.md, fmu_controller/laws.py)."""
 
     description = ("Adaptive-robust piezo controller of Khajehpour & Azadi (2015). Default (law = feedforward): the "
-                   "seed's adaptive-robust feedback (Eqs. 20-29 corrected) on the deviation from the quasi-static state "
+                   "seed's adaptive-robust feedback (Eqs. 20-29 corrected) on the deviation from the quasi-static "
+                   "state "
                    "of the controller's own nominal model, plus feedforward of the hub motion (inputs Omega, "
                    "Omega_dot), integral action on the tip deflection with anti-windup, a voltage budget that gives "
                    "the damping priority, and adaptation with leakage and projection. law = seed: the seed's law "

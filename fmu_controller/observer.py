@@ -24,8 +24,8 @@ with H' = [H, 0]. Assumed noise (parameters): sensor noise of standard deviation
 sqrt(sigma_s^2 + (sigma_rel v_s)^2) on each channel, white at the communication step (defaults sigma_s =
 1e-3 V, sigma_rel = 0.01: 1 % of the signal; the layers read ~1 V with stiff layers, ~2 kV open-circuit in
 seed-appendix); process noise ``sigma_f`` (N, standard deviation of an unmodelled generalised force per
-coordinate, white, held over a step; default 1 N, which makes the filter follow the sensors closely). The initial state is the rest,
-x = 0, with covariance ``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2)`` (default sigma_q0 = 1e-8 m: the
+coordinate, white, held over a step; default 1 N, which makes the filter follow the sensors closely). The
+initial state is the rest, x = 0, with covariance ``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2)`` (default sigma_q0 = 1e-8 m: the
 pipe starts at rest).
 
 State: the law's state, x (4n), P (4n x 4n), the hub values of the last step. The time-varying filter costs

@@ -20,15 +20,15 @@ Newmark step (average acceleration) of 1 ms with the voltage held, the law's int
 difference of q_s as discrete states. The robust term's largest gain rho = mu_max[0] is added to K_D as a
 second check, and every lateral mode must stay stable with the feedback scaled by 0.3 and 1.3 (saturation
 lowers the effective gain; 30 % upward margin). Objective: the largest decay rate, averaged over the cases
-(worst of both rho per case), of the slowest of the modes below 3 times the first bending frequency (the first bending mode and the integral's,
-which carry the tip's response to the spin-up) whose eigenvector lies mainly in the lateral coordinates or the
-integral state; the axial modes, which the law does not act on, are left out. (The average, not the worst
-case: with the seed layout's stiff layers the first mode is nearly uncontrollable, 3e-5 of the coupling of
-the layers' static shape, and no gain changes its decay.) Ties go to the larger k_I. Known weakness: the
-integral's own mode decays at about -k_I and is in the band, so on this grid the objective is capped by k_I
-(0.3 1/s for the seed layout); a search that scores the integral's mode apart would find faster feedback. The exact zero-order-hold discretisation of the
-continuous plant is printed beside it (it differs from Newmark's only for modes near the Nyquist
-frequency).
+(worst of both rho per case), of the slowest of the modes below 3 times the first bending frequency (the first
+bending mode and the integral's, which carry the tip's response to the spin-up) whose eigenvector lies mainly
+in the lateral coordinates or the integral state; the axial modes, which the law does not act on, are left
+out. (The average, not the worst case: with the seed layout's stiff layers the first mode is nearly
+uncontrollable, 3e-5 of the coupling of the layers' static shape, and no gain changes its decay.) Ties go to
+the larger k_I. Known weakness: the integral's own mode decays at about -k_I and is in the band, so on this
+grid the objective is capped by k_I (0.3 1/s for the seed layout); a search that scores the integral's mode
+apart would find faster feedback. The exact zero-order-hold discretisation of the continuous plant is printed
+beside it (it differs from Newmark's only for modes near the Nyquist frequency).
 """
 from __future__ import annotations
 
@@ -193,7 +193,8 @@ def main(argv=None) -> int:
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     r = search(args.layout, args.rho_max, verbose=not args.quiet)
-    print(f"\nlayout {args.layout} ({r['basis']} basis): s_d = {r['s_d']:g}, s_p = {r['s_p']:g}, weights {r['weights']}, "
+    print(f"\nlayout {args.layout} ({r['basis']} basis): s_d = {r['s_d']:g}, s_p = {r['s_p']:g}, "
+          f"weights {r['weights']}, "
           f"k_I = {r['k_I']:g} 1/s; mean decay rate "
           f"{r['mean_decay']:+.3f} 1/s (Newmark), {r['mean_decay_zoh']:+.3f} 1/s (exact zero-order hold)")
     print("K_D    =", np.array2string(r["K_D"], precision=6, separator=", "))
