@@ -103,16 +103,18 @@ def test_controller_ports_and_gains(fmus):
     for model in ("AdaptiveRobustController", "PDController", "PassiveController"):
         md = read_model_description(str(fmus[model]))
         var = {v.name: v for v in md.modelVariables}
-        assert [v.name for v in md.modelVariables if v.causality == "input"] == inputs
+        ins = inputs + (["Omega", "Omega_dot"] if model == "AdaptiveRobustController" else [])  # the default law's hub
+        assert [v.name for v in md.modelVariables if v.causality == "input"] == ins
         assert [v.name for v in md.modelVariables if v.causality == "output"] == ["v_a[1]", "v_a[2]"]
         deps = [[d.name for d in u.dependencies] for u in md.outputs]
-        assert deps == ([[] , []] if model == "PassiveController" else [inputs, inputs])
+        assert deps == ([[] , []] if model == "PassiveController" else [ins, ins])
         if model == "AdaptiveRobustController":
             assert [float(var[f"K_D[{k}]"].start) for k in range(1, 2 * n + 1)] == list(g["K_D"])
             assert var["K_D[1]"].unit == "N.s/m" and var["Lambda[1]"].unit == "1/s"
             assert [var[f"gamma[{k}]"].unit for k in (1, 2, 3)] == ["N/m", "N/m2", "N/m3"]
             assert var["epsilon0"].unit == "W" and var["mu0[3]"].variability == "fixed"
             assert var["piezo_x0"].start == "0.4" and var["v_max"].variability == "tunable"
+            assert var["law"].start == "1" and var["slew"].unit == "V/s" and var["K_D_dev[4]"].unit == "N.s/m"
         if model == "PDController":
             assert var["kp[1]"].unit == "N/m" and var["kd[1]"].unit == "N.s/m"
 

@@ -62,7 +62,7 @@ def test_ssp_holds_the_ssd_the_fmus_and_the_seed_case_parameters(ssp_file, fmu_d
         "plant": "resources/RotatingPipe.fmu", "controller": "resources/AdaptiveRobustController.fmu"}
     conns = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
              for c in ssd.findall("ssd:System/ssd:Connections/ssd:Connection", NS)}
-    q = [f"{p}[{k}]" for p in ("q1", "q2", "q1_dot", "q2_dot") for k in (1, 2, 3)]
+    q = [f"{p}[{k}]" for p in ("q1", "q2", "q1_dot", "q2_dot") for k in (1, 2, 3)] + ["Omega", "Omega_dot"]
     assert conns == {("plant", n, "controller", n) for n in q} | {("controller", n, "plant", n)
                                                                   for n in ("v_a[1]", "v_a[2]")}
     exp = ssd.find("ssd:DefaultExperiment", NS)
@@ -75,7 +75,7 @@ def test_ssp_holds_the_ssd_the_fmus_and_the_seed_case_parameters(ssp_file, fmu_d
     # the controller's nominal structure follows the plant's (its patch-basis coordinates are that structure's modes)
     ctrl = {p.get("name"): (p[0].tag.rpartition("}")[2], p[0].get("value"))
             for p in ctrl_ssv.findall("ssv:Parameters/ssv:Parameter", NS)}
-    assert ctrl == {"piezo_stiffness": ("Boolean", "false")}
+    assert ctrl == {"U": ("Real", "0.5"), "piezo_stiffness": ("Boolean", "false")}  # U: the default law's statics
     assert load()[CASE].parameters == {"omega": 1.0, "U": 0.5, "piezo_stiffness": False}
 
 
@@ -83,7 +83,7 @@ def test_ssd_and_ssv_validate_against_the_ssp_1_0_schemas(ssp_file, tmp_path):
     from fmpy.ssp.ssd import read_ssd, read_ssv  # FMPy validates against the SSP 1.0 XSDs (lxml)
 
     ssd = read_ssd(str(ssp_file), validate=True)
-    assert [c.name for c in ssd.system.elements] == ["plant", "controller"] and len(ssd.system.connections) == 14
+    assert [c.name for c in ssd.system.elements] == ["plant", "controller"] and len(ssd.system.connections) == 16
     with zipfile.ZipFile(ssp_file) as z:
         z.extract("resources/plant.ssv", tmp_path)
     pset = read_ssv(str(tmp_path / "resources" / "plant.ssv"), validate=True)
@@ -205,10 +205,12 @@ def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file
     assert scale > 1e-5  # the spin-up has deflected the tip
     for name in ("tip_lateral", "tip_axial"):
         assert np.max(np.abs(lc[name] - ref[name][1:])) <= 1e-12 * np.max(np.abs(ref[name]))
-    # the harness's Jacobi feeds the controller's v_a(q(t_k)) through in the same step; libcosim one step later
+    # the harness's Jacobi feeds the controller's v_a(q(t_k)) through in the same step; libcosim one step later.
+    # The default law cancels the quasi-static deflection (what is left is a few um), so the one-step delay of
+    # its feedforward is a large part of what is left: between 1e-5 and 1 of it, not the old law's 1e-2
     jac = _harness(ssp_file, stop, "jacobi", tmp_path)
     lag = np.max(np.abs(lc["tip_lateral"] - jac["tip_lateral"][1:])) / scale
-    assert 1e-5 < lag < 1e-2, lag
+    assert 1e-5 < lag < 1.0, lag
 
     # what is left (round-off) is libcosim's time in integer nanoseconds: with its time points
     # (t = n_ns / 1e9, h = t_next - t) the harness's delayed Jacobi is bit-identical to libcosim
