@@ -119,7 +119,8 @@ def test_our_four_fmus_pass_every_check(fmus, capsys):
     assert not_applicable == ["  n/a   wrong state: fmi2Set* of a fixed parameter after initialization "
                               "(no fixed parameter with a start value)"], out
     assert "bit-identical" in out and "fmi2Reset and a normal start worked afterwards" in out
-    assert out.count("12 inputs set to their start values or, 2 of them, to the --set values") == 3  # controllers
+    assert out.count("12 inputs set to their start values or, 2 of them, to the --set values") == 2  # PD, passive
+    assert out.count("14 inputs set to their start values or, 2 of them, to the --set values") == 1  # + Omega(_dot)
     assert f"pipe-cosim check: {len(MODELS)} FMU(s): {len(marks) - 1} passed, 0 failed, 1 n/a" in out
 
 
