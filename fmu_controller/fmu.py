@@ -21,8 +21,16 @@ from fmu_plant.fmi.plant import parameter_ports, plant_parameters
 from fmu_plant.model import PipeModel
 from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 
-from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_actuator_matrix
+from fmu_common.ports import Enumeration
 
+from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, default_law_gains, nominal_actuator_matrix
+from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel, nominal_quasi_static
+
+LAW = Enumeration("ControlLaw", ("feedforward", "seed"), (
+    "default: the seed's adaptive-robust feedback on the deviation from the nominal quasi-static state, with "
+    "feedforward of the hub motion, integral action, anti-windup, a voltage budget and bounded adaptation "
+    "(fmu_controller/robust.py, docs/control.md)",
+    "the seed's law exactly as corrected in docs/control.md (Eqs. 20-29; fmu_controller/laws.py)"))
 #: The nominal plant parameters the actuator matrix K_pea and the coordinates depend on. In the patch basis the
 #: trial functions are the modes of the stepped structure, so the coordinates q that the gains act on depend on
 #: its stiffness and mass (EI, rho, r_in, rho_fluid, m_tip, the layers' E, density and piezo_stiffness), not only
@@ -31,6 +39,8 @@ from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_a
 NOMINAL_PARAMETERS = ("L", "r_out", "r_in", "EI", "rho", "rho_fluid", "m_tip", "piezo_x0", "piezo_length",
                       "piezo_width", "piezo_thickness", "piezo_E", "piezo_rho", "piezo_e31", "piezo_stiffness",
                       "v_max")
+#: The default law's quasi-static model needs the whole static plant (not the hub profile, not the damping).
+STATIC_PARAMETERS = NOMINAL_PARAMETERS + ("r_hub", "U", "piezo_eps33", "end_velocity")
 
 
 class ControllerSlave(GuardedSlave):
@@ -40,9 +50,12 @@ class ControllerSlave(GuardedSlave):
     #: The basis of the plant coordinates the gains and the nominal K_pea are for (resolved, never ``auto``);
     #: fixed per build like n_modes. Controllers that carry gains publish both as constants.
     basis: ClassVar[str] = "patch"
+    #: False for a controller that does not read the plant's coordinates (it publishes no basis, n_modes)
+    reads_coordinates: ClassVar[bool] = True
     expected_errors = (ValueError, PlantError)
     feedthrough: ClassVar[bool] = True
     nominal: ClassVar[tuple[str, ...]] = NOMINAL_PARAMETERS
+    nominal_tunable: ClassVar[tuple[str, ...]] = ("v_max",)
 
     def __init__(self, **kwargs):
         self._law = None
@@ -56,13 +69,13 @@ class ControllerSlave(GuardedSlave):
         self._in_names = self._q_names + self._qd_names
 
     # -- ports ----------------------------------------------------------------------------------------
-    def define_ports(self):
-        n, nc = self.n_modes, PipeModel.N_CHANNELS
-        inputs = indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n)
+    def coordinate_ports(self) -> list[Port]:
+        """The inputs the law reads besides the hub motion: the plant's generalised coordinates and rates."""
+        n = self.n_modes
         ports = []
         # first (declared before the arrays they size in the FMI 3.0 build): a full-state controller with gains
         # says which coordinates they are for
-        if self.nominal:
+        if self.nominal and self.reads_coordinates:
             ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
                               group="Gains", description=(
                                   f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
@@ -72,7 +85,7 @@ class ControllerSlave(GuardedSlave):
                               group="Gains", description=(
                                   f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
                                   "the plant's constant n_modes must be the same")))
-        for name in inputs:
+        for name in indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n):
             coord = name.split("[")[0]
             rate = coord.endswith("_dot")
             what = "stretch s" if coord.startswith("q1") else "lateral deflection w2"
@@ -81,6 +94,16 @@ class ControllerSlave(GuardedSlave):
                               group="Inputs", description=(
                                   f"{'Rate of the p' if rate else 'P'}lant's generalised coordinate "
                                   f"{name.replace('_dot', '')} of the {what}; connect RotatingPipe.{name}{used}")))
+        return ports
+
+    def define_ports(self):
+        nc = PipeModel.N_CHANNELS
+        ports = self.coordinate_ports()
+        inputs = [p.name for p in ports]
+        for name, unit, text in self.hub_inputs():
+            ports.append(Port(name, "Real", "input", "continuous", unit=unit, start=0.0, group="Inputs",
+                              description=f"{text}; connect RotatingPipe.{name}"))
+            inputs.append(name)
         deps = tuple(inputs) if self.feedthrough else ()
         for k, name in enumerate(indexed("v_a", nc)):
             ports.append(Port(name, "Real", "output", "continuous", initial="calculated", unit="V",
@@ -89,7 +112,7 @@ class ControllerSlave(GuardedSlave):
                                   f"Actuator voltage of piezo layer {k + 1}; connect RotatingPipe.{name}")))
         if self.nominal:
             ports += parameter_ports([SPECS_BY_NAME[name] for name in self.nominal], PlantParameters(),
-                                     tunable=("v_max",), group="Nominal plant parameters",
+                                     tunable=self.nominal_tunable, group="Nominal plant parameters",
                                      overrides={"piezo_length": dict(low=0.0, low_open=True)})
             for p in ports:
                 if p.name == "piezo_length":
@@ -101,6 +124,13 @@ class ControllerSlave(GuardedSlave):
 
     def gain_ports(self) -> list[Port]:
         return []
+
+    def hub_inputs(self) -> list[tuple[str, str, str]]:
+        """(name, unit, description) of inputs besides the plant coordinates (none by default)."""
+        return []
+
+    def _hub(self):
+        return ()
 
     @staticmethod
     def _vector(prefix, values, unit, what, tunable, low_open, units=None):
@@ -142,17 +172,17 @@ class ControllerSlave(GuardedSlave):
         self._law, self._preview, self._v = law, None, None
 
     def step(self, t, h):
-        q, qd = self._inputs()
-        self._law.advance(t + h, q, qd)
+        self._law.advance(t + h, *self._inputs(), *self._hub())
         self._v = None
 
     fast_inputs = True  # inputs have no range: the default accept_inputs (finite) is check_value's test
 
     def inputs_changed(self, names, values):
         self._v = None
-        if names == self._in_names:  # all inputs in the plant's output order: the arrays straight away
+        k = len(self._in_names)
+        if names[:k] == self._in_names:  # the coordinates in the plant's output order: the arrays straight away
             m = len(self._q_names)
-            self._in = (np.array(values[:m]), np.array(values[m:]))
+            self._in = (np.array(values[:m]), np.array(values[m:k]))
         else:
             self._in = None
 
@@ -164,7 +194,7 @@ class ControllerSlave(GuardedSlave):
             if v is None:
                 if self._law is None:  # before initialisation: the general path
                     return None
-                v = self._v = self._law.output(*self._inputs())
+                v = self._v = self._law.output(*self._inputs(), *self._hub())
             v = v.tolist()
             return [v[k] for k in idx]
         return read
@@ -177,7 +207,7 @@ class ControllerSlave(GuardedSlave):
                     self._preview = self.make_law()
                     self._preview.reset(self._start_time)
                 law = self._preview
-            self._v = law.output(*self._inputs())
+            self._v = law.output(*self._inputs(), *self._hub())
         return float(self._v[int(port.name[4:-1]) - 1])
 
     def value_changed(self, port, old):
@@ -205,20 +235,46 @@ class ControllerSlave(GuardedSlave):
 
 
 class AdaptiveRobustControllerSlave(ControllerSlave):
-    """The seed's adaptive-robust law (Eqs. 20-29, corrected as in DESIGN.md section 3)."""
+    """The default controller: parameter ``law`` = feedforward (default, fmu_controller/robust.py) or seed
+    (the seed's Eqs. 20-29 exactly as corrected in docs/control.md, fmu_controller/laws.py)."""
 
-    description = ("Adaptive-robust piezo controller of Khajehpour & Azadi (2015), Eqs. 20-29 with the corrections "
-                   "of DESIGN.md section 3 (filtered error, adaptation sign, pseudo-inverse, saturation at v_max)")
+    description = ("Adaptive-robust piezo controller of Khajehpour & Azadi (2015). Default (law = feedforward): the "
+                   "seed's adaptive-robust feedback (Eqs. 20-29 corrected) on the deviation from the quasi-static "
+                   "state "
+                   "of the controller's own nominal model, plus feedforward of the hub motion (inputs Omega, "
+                   "Omega_dot), integral action on the tip deflection with anti-windup, a voltage budget that gives "
+                   "the damping priority, and adaptation with leakage and projection. law = seed: the seed's law "
+                   "exactly (filtered error, adaptation sign, pseudo-inverse, saturation at v_max)")
+    nominal = STATIC_PARAMETERS
+    nominal_tunable = ("v_max", "U")
+
+    def hub_inputs(self):
+        return [("Omega", "rad/s", "Hub angular velocity (read by law = feedforward)"),
+                ("Omega_dot", "rad/s2", "Hub angular acceleration (read by law = feedforward)")]
+
+    def _hub(self):
+        if self._values.get("law", 1) == 2:
+            return ()
+        return (self._values["Omega"], self._values["Omega_dot"])
 
     def gain_ports(self):
         g = default_gains(self.n_modes, self.basis)["adaptive_robust"]
-        m = 2 * self.n_modes
+        f = default_law_gains(self.n_modes, "seed", self.basis)
         c = self.coordinate
-        ports = self._vector("K_D", g["K_D"], "N.s/m", lambda k: (
-            f"Diagonal entry {k} of the gain K_D on the filtered error sigma (seed Eq. 20), coordinate {c(k)}"),
-            tunable=True, low_open=True)
+        ports = [Port("law", "Enumeration", "parameter", "fixed", initial="exact", start=1, enumeration=LAW,
+                      group="Gains", description=f"Control law; {LAW.text()}")]
+        ports += self._vector("K_D", g["K_D"], "N.s/m", lambda k: (
+            f"law = seed: diagonal entry {k} of the gain K_D on the filtered error sigma (seed Eq. 20), coordinate "
+            f"{c(k)}"), tunable=True, low_open=True)
         ports += self._vector("Lambda", g["Lambda"], "1/s", lambda k: (
-            f"Diagonal entry {k} of Lambda in sigma = qd + Lambda q (seed Eq. 22 corrected), coordinate {c(k)}"),
+            f"law = seed: diagonal entry {k} of Lambda in sigma = qd + Lambda q (seed Eq. 22 corrected), coordinate "
+            f"{c(k)}"), tunable=True, low_open=True)
+        ports += self._vector("K_D_dev", f["K_D"], "N.s/m", lambda k: (
+            f"law = feedforward: diagonal entry {k} of K_D on sigma = (qd - qd_s) + Lambda_dev (q - q_s), the "
+            f"deviation from the quasi-static state, coordinate {c(k)} (default: tuned for the seed's patch layout)"),
+            tunable=True, low_open=True)
+        ports += self._vector("Lambda_dev", f["Lambda"], "1/s", lambda k: (
+            f"law = feedforward: diagonal entry {k} of Lambda_dev in sigma, coordinate {c(k)}"),
             tunable=True, low_open=True)
         ports += self._vector("gamma", g["gamma"], None, lambda k: (
             f"Adaptation rate of the bound estimate mu_hat[{k}] (seed Eq. 28, sign corrected), with |e| counted "
@@ -227,25 +283,45 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
         ports += self._vector("mu0", g["mu0"], None, lambda k: (
             f"Initial bound estimate mu_hat[{k}](t0) = delta{k - 1} (seed Eq. 29)"),
             tunable=False, low_open=False, units=("N", "N/m", "N/m2"))
+        ports += self._vector("mu_max", f["mu_max"], None, lambda k: (
+            f"law = feedforward: upper bound of the projection of mu_hat[{k}]"),
+            tunable=False, low_open=False, units=("N", "N/m", "N/m2"))
         for name, unit, value, low_open, text in (
                 ("epsilon0", "W", g["epsilon0"], True, "Initial boundary-layer width eps(t0) of the robust term "
                                                       "(seed Eq. 25)"),
                 ("K_epsilon", "1/s", g["K_epsilon"], False, "Decay rate of eps: eps = epsilon0 exp(-K_epsilon "
-                                                           "(t - t0))")):
+                                                           "(t - t0))"),
+                ("eps_min", "W", f["eps_min"], False, "law = feedforward: floor of eps (0: none)"),
+                ("k_leak", "1/s", f["k_leak"], False, "law = feedforward: leakage rate of mu_hat towards mu0"),
+                ("k_I", "1/s", f["k_I"], False, "law = feedforward: integral rate on the tip deflection"),
+                ("v_fb_max", "V", f["v_fb_max"], False, "law = feedforward: cap of the feedback (damping) voltage "
+                                                         "per channel, at most v_max"),
+                ("slew", "V/s", f["slew"], True, "law = feedforward: slew-rate limit of the quasi-static voltage "
+                                                  "(a fast ramp to v_max would excite the first bending mode)")):
             port = Port(name, "Real", "parameter", "fixed", initial="exact", unit=unit, start=float(value), low=0.0,
                         low_open=low_open, group="Gains", description="")
             port.description = f"{text}; accepted: {port.range_text()}"
             ports.append(port)
-        assert len(ports) == 2 * m + 8
+        ports.append(Port("feedforward", "Boolean", "parameter", "fixed", initial="exact", start=True, group="Gains",
+                          description="law = feedforward: feedforward of the quasi-static tip deflection on (true) "
+                                      "or off (integral action only)"))
         return ports
 
     def make_law(self):
-        K, v_max = self._actuator_matrix()
-        m = 2 * self.n_modes
         v = self._values
-        return AdaptiveRobustLaw(K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
-                                 gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
-                                 mu0=self._vec("mu0", 3))
+        m = 2 * self.n_modes
+        if v["law"] == 2:  # the seed's law, exactly
+            K, v_max = self._actuator_matrix()
+            return AdaptiveRobustLaw(K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
+                                     gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
+                                     mu0=self._vec("mu0", 3))
+        params = plant_parameters(v, self.nominal)
+        return FeedforwardAdaptiveRobustLaw(
+            nominal_quasi_static(params, self.n_modes, self.basis), params.v_max, K_D=self._vec("K_D_dev", m),
+            Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
+            K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
+            v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
+            eps_min=v["eps_min"], slew=v["slew"])
 
 
 class PDControllerSlave(ControllerSlave):
@@ -278,3 +354,75 @@ class PassiveControllerSlave(ControllerSlave):
 
     def make_law(self):
         return PassiveLaw(PipeModel.N_CHANNELS)
+
+
+class SensorControllerSlave(AdaptiveRobustControllerSlave):
+    """The default law on a Kalman estimate from the sensor voltages (fmu_controller/observer.py): inputs v_s[k],
+    Omega, Omega_dot only. The filter and the law use the controller's own nominal model (``auto`` basis, n = 3),
+    so the controller does not depend on the plant's basis or number of modes."""
+
+    description = ("Sensor-based piezo controller: a Kalman filter on the controller's own nominal model estimates the "
+                   "pipe's state from the sensor layers' voltages v_s and the hub motion (Omega, Omega_dot); the "
+                   "default law of AdaptiveRobustController (feedforward of the hub motion, integral action, voltage "
+                   "budget, the seed's adaptive-robust feedback) acts on the estimate. Assumed sensor noise: standard "
+                   "deviation sqrt(sigma_s^2 + (sigma_rel v_s)^2) per channel. It does not read the plant's "
+                   "generalised coordinates and does not depend on the plant's basis")
+    nominal = STATIC_PARAMETERS + ("damping_beta",)
+    reads_coordinates = False  # its own model's basis (``basis``) is internal: any plant basis and n will do
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._in_names = indexed("v_s", PipeModel.N_CHANNELS)
+
+    def coordinate_ports(self):
+        return [Port(name, "Real", "input", "continuous", unit="V", start=0.0, group="Inputs",
+                     description=f"Voltage of sensing layer {k}; connect RotatingPipe.{name}")
+                for k, name in enumerate(indexed("v_s", PipeModel.N_CHANNELS), 1)]
+
+    def hub_inputs(self):
+        return [("Omega", "rad/s", "Hub angular velocity"), ("Omega_dot", "rad/s2", "Hub angular acceleration")]
+
+    def _hub(self):
+        return (self._values["Omega"], self._values["Omega_dot"])
+
+    def _inputs(self):
+        x = self._in
+        if x is None:
+            x = self._in = (np.array([self._values[name] for name in self._in_names]),)
+        return x
+
+    def inputs_changed(self, names, values):
+        self._v = None
+        k = len(self._in_names)
+        self._in = (np.array(values[:k]),) if names[:k] == self._in_names else None
+
+    def gain_ports(self):
+        ports = [p for p in super().gain_ports()
+                 if p.name != "law" and not p.name.startswith(("K_D[", "Lambda["))]
+        for name, value, low_open, text in (
+                ("sigma_s", 1e-3, True, "Assumed sensor noise floor (standard deviation, V)"),
+                ("sigma_rel", 0.01, False, "Assumed sensor noise relative to the signal (standard deviation / |v_s|)"),
+                ("sigma_f", 1.0, False, "Assumed process noise: standard deviation of an unmodelled generalised force "
+                                        "per coordinate (N)")):
+            port = Port(name, "Real", "parameter", "fixed", initial="exact", unit="V" if name == "sigma_s" else
+                        ("N" if name == "sigma_f" else None), start=value, low=0.0, low_open=low_open, group="Gains",
+                        description="")
+            port.description = f"{text}; accepted: {port.range_text()}"
+            ports.append(port)
+        return ports
+
+    def make_law(self):
+        from .observer import NominalDynamics, SensorBasedLaw
+
+        v = self._values
+        m = 2 * self.n_modes
+        params = plant_parameters(v, self.nominal)
+        model = PipeModel(params, self.n_modes, self.basis)
+        law = FeedforwardAdaptiveRobustLaw(
+            QuasiStaticModel.from_model(model), params.v_max, K_D=self._vec("K_D_dev", m),
+            Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
+            K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
+            v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
+            eps_min=v["eps_min"], slew=v["slew"])
+        return SensorBasedLaw(NominalDynamics(model), law, sigma_s=v["sigma_s"], sigma_rel=v["sigma_rel"],
+                              sigma_f=v["sigma_f"])

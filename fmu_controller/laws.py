@@ -56,7 +56,7 @@ def _gains_data() -> dict:
 
 __all__ = [
     "ControlLawError", "ControlLaw", "PassiveLaw", "PDLaw", "AdaptiveRobustLaw",
-    "nominal_actuator_matrix", "default_gains", "gain_sets", "GAINS_FILE",
+    "nominal_actuator_matrix", "default_gains", "default_law_gains", "gain_sets", "GAINS_FILE",
 ]
 
 
@@ -382,3 +382,21 @@ def default_gains(n_modes: int = 3, basis: str = "auto", raw: bool = False) -> d
     n = int(entry["n_modes"])
     return {law: {k: _expand(v, n) for k, v in entry[law].items() if not k.startswith("_")}
             for law in ("adaptive_robust", "pd")}
+
+
+def default_law_gains(n_modes: int = 3, layout: str = "seed", basis: str = "auto") -> dict:
+    """Gains of the default law (``fmu_controller.robust``) tuned by tools/tune_controller.py for a patch layout.
+
+    ``layout``: "seed" (the 0.4-0.6 m patch, both plant configurations; the FMU's defaults) or "layers-1m"
+    (full-length layers); they act on the coordinates of (basis, n_modes), from the ``feedforward`` entry of
+    that set in gains.json. Returns K_D, Lambda as 2n-vectors and k_I, v_fb_max, k_leak, mu_max, eps_min, slew;
+    gamma, epsilon0, K_epsilon and mu0 are the seed law's of the same set (``default_gains``).
+    """
+    entry = default_gains(n_modes, basis, raw=True)
+    layouts = {k: v for k, v in entry.get("feedforward", {}).items() if not k.startswith("_")}
+    if layout not in layouts:
+        raise ControlLawError(
+            f"layout = {layout!r} has no tuned default-law gains for basis {entry['basis']!r}, n_modes = {n_modes}; "
+            f"accepted: {', '.join(sorted(layouts)) or 'none (python tools/tune_controller.py tunes them)'}")
+    n = int(entry["n_modes"])
+    return {k: _expand(v, n) for k, v in layouts[layout].items()}

@@ -8,6 +8,10 @@ co-simulation's with a fixed communication step h (zero-order hold, Jacobi order
     plant:         t_k -> t_k + h in equal Newmark sub-steps <= max_internal_step, v_a = v_k held
     law:           law.advance(t_k + h, q_k, qd_k)          (its inputs held over the step too)
 
+Laws with ``needs_hub`` also get the hub's Omega(t_k), Omega_dot(t_k) (the plant's outputs of the same
+names in the co-simulation) as the last two arguments of ``output`` and ``advance``; laws with
+``needs_sensors`` get the sensor voltages v_s(q_k) instead of q_k, qd_k (and the hub motion).
+
 The recorded ``v_a`` at t_k is the voltage held over [t_k, t_k + h).
 """
 from __future__ import annotations
@@ -76,22 +80,34 @@ def run_monolithic(plant_params: PlantParameters | None, law, n_modes: int = 3, 
     rec_hub = np.empty((n_out, 3))
     j = 0
     output, advance, pstep = law.output, law.advance, plant.step
+    needs_hub = getattr(law, "needs_hub", False)  # laws that read Omega, Omega_dot (plant outputs too)
+    needs_sensors = getattr(law, "needs_sensors", False)  # laws that read v_s, Omega, Omega_dot only
     for k in range(n_steps + 1):
         t = k * step
         q, qd = plant.q, plant.qd
-        v = output(q, qd)
+        hub = model.hub(t)[:3]  # (theta, Omega, Omega_dot); spinup_profile input: set_inputs
+        if needs_sensors:
+            v_s = model.sensor_voltages(q)
+            v = output(v_s, hub[1], hub[2])
+        else:
+            v = output(q, qd, hub[1], hub[2]) if needs_hub else output(q, qd)
         if k % every == 0:
             rec_t[j] = t
             rec_q[j] = q
             rec_qd[j] = qd
             rec_v[j] = v
-            rec_hub[j] = model.hub(t)[:3]  # (theta, Omega, Omega_dot); spinup_profile input: set_inputs
+            rec_hub[j] = hub
             j += 1
         if k == n_steps:
             break
         for _ in range(n_sub):
             pstep(h_sub, v)
-        advance(t + step, q, qd)
+        if needs_sensors:
+            advance(t + step, v_s, hub[1], hub[2])
+        elif needs_hub:
+            advance(t + step, q, qd, hub[1], hub[2])
+        else:
+            advance(t + step, q, qd)
     wall = _time.perf_counter() - wall0
 
     n = model.n
