@@ -11,7 +11,6 @@ with bare ctypes calls (the FMI calls alone, no harness), to show what the FMI 3
 from __future__ import annotations
 
 import argparse
-import ctypes
 import statistics
 import tempfile
 import time

@@ -73,18 +73,6 @@ class ControllerSlave(GuardedSlave):
         """The inputs the law reads besides the hub motion: the plant's generalised coordinates and rates."""
         n = self.n_modes
         ports = []
-        # first (declared before the arrays they size in the FMI 3.0 build): a full-state controller with gains
-        # says which coordinates they are for
-        if self.nominal and self.reads_coordinates:
-            ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
-                              group="Gains", description=(
-                                  f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
-                                  f"nominal actuator matrix are for: {self.basis!r}; the plant's constant basis "
-                                  "must be the same (the harness checks it before time zero)")))
-            ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=self.n_modes,
-                              group="Gains", description=(
-                                  f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
-                                  "the plant's constant n_modes must be the same")))
         for name in indexed("q1", n) + indexed("q2", n) + indexed("q1_dot", n) + indexed("q2_dot", n):
             coord = name.split("[")[0]
             rate = coord.endswith("_dot")
@@ -98,8 +86,22 @@ class ControllerSlave(GuardedSlave):
 
     def define_ports(self):
         nc = PipeModel.N_CHANNELS
-        ports = self.coordinate_ports()
-        inputs = [p.name for p in ports]
+        ports = []
+        # first (declared before the arrays they size in the FMI 3.0 build): a full-state controller with gains
+        # says which coordinates they are for
+        if self.nominal and self.reads_coordinates:
+            ports.append(Port("basis", "String", "local", "constant", initial="exact", start=self.basis,
+                              group="Gains", description=(
+                                  f"Trial-function basis of the plant coordinates q1, q2 that the gains and the "
+                                  f"nominal actuator matrix are for: {self.basis!r}; the plant's constant basis "
+                                  "must be the same (the harness checks it before time zero)")))
+            ports.append(Port("n_modes", "Integer", "local", "constant", initial="exact", start=self.n_modes,
+                              group="Gains", description=(
+                                  f"Number n of plant trial functions per field the gains are for: {self.n_modes}; "
+                                  "the plant's constant n_modes must be the same")))
+        coordinates = self.coordinate_ports()
+        ports += coordinates
+        inputs = [p.name for p in coordinates]
         for name, unit, text in self.hub_inputs():
             ports.append(Port(name, "Real", "input", "continuous", unit=unit, start=0.0, group="Inputs",
                               description=f"{text}; connect RotatingPipe.{name}"))

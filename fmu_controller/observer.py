@@ -110,7 +110,6 @@ class SensorBasedLaw(ControlLaw):
         self.sigma_f = _positive_scalar("sigma_f", sigma_f, allow_zero=True)
         self.sigma_q0 = _positive_scalar("sigma_q0", sigma_q0)
         self.h = _positive_scalar("h", h)
-        m = dynamics.m
         self.Hx = np.hstack([dynamics.H, np.zeros_like(dynamics.H)])
         self.reset(0.0)
 

@@ -60,8 +60,7 @@ import math
 
 import numpy as np
 
-from .laws import (ControlLaw, ControlLawError, _actuator_matrix, _diag_gain, _positive_scalar, _reject,
-                   _time)
+from .laws import ControlLaw, _actuator_matrix, _diag_gain, _positive_scalar, _reject
 
 __all__ = ["QuasiStaticModel", "FeedforwardAdaptiveRobustLaw", "nominal_quasi_static"]
 

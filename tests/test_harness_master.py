@@ -38,8 +38,9 @@ def cosim(fmus, step, algorithm="jacobi", controller="AdaptiveRobustController",
         system.check()
         master = MasterAlgorithm(system, step, algorithm)
         rec = Recorder([(plant, plant.names("output") + plant.names("input"))])
+        law = {"law": 2} if controller == "AdaptiveRobustController" else {}  # the seed's law: monolithic() runs it
         master.initialize({"plant": {**CONFIG, **(plant_values or {})},
-                           "controller": {**CONFIG, **(controller_values or {})}}, stop)
+                           "controller": {**CONFIG, **law, **(controller_values or {})}}, stop)
         master.run(stop, rec, interval)
         return rec.series()
     finally:

@@ -2,7 +2,7 @@
 
     python tools/tune_controller.py --layout seed            # 0.4-0.6 m patch: seed-appendix and full
     python tools/tune_controller.py --layout layers-1m       # full-length layers
-    python tools/tune_controller.py --layout layers-1m --simulate   # and check with 20 s nonlinear runs
+    python tools/tune_controller.py --layout seed --basis seed      # gains for the seed's Eq. 43 coordinates
 
 The law is ``fmu_controller.robust.FeedforwardAdaptiveRobustLaw``. Its feedforward and the integral's
 direction come from the nominal model and need no tuning; the search is over the feedback that acts on the
@@ -190,9 +190,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--layout", choices=sorted(LAYOUTS), default="seed")
     parser.add_argument("--rho-max", type=float, default=0.03, help="largest robust-term gain (mu_max[0])")
+    parser.add_argument("--basis", default="auto", help="trial-function basis of the gains (default auto: patch)")
+    parser.add_argument("--modes", type=int, default=3, help="trial functions per field n (default 3)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    r = search(args.layout, args.rho_max, verbose=not args.quiet)
+    r = search(args.layout, args.rho_max, args.modes, args.basis, verbose=not args.quiet)
     print(f"\nlayout {args.layout} ({r['basis']} basis): s_d = {r['s_d']:g}, s_p = {r['s_p']:g}, "
           f"weights {r['weights']}, "
           f"k_I = {r['k_I']:g} 1/s; mean decay rate "

@@ -35,9 +35,9 @@ FMI3_CALLS = {"fmi2Reset": "fmi3Reset", "fmi2Terminate": "fmi3Terminate", "fmi2G
               "fmi2SetReal": "fmi3SetFloat64"}
 
 
-class CheckedInstance(FMUInstance):
-    """An ``FMUInstance`` that lets fmi2Warning through (FMI 2.0.4 section 2.1.3: the computation can continue)
-    and records it in ``warnings`` as (function, log messages); every other status above fmi2OK still raises."""
+class _WarningsRecorded:
+    """Lets fmi2Warning / fmi3Warning through (FMI 2.0.4 section 2.1.3: the computation can continue) and records
+    it in ``warnings`` as (function, log messages); every other status above OK still raises."""
 
     def __init__(self, path, name: str, warnings: list):
         self.warnings = warnings
@@ -50,33 +50,12 @@ class CheckedInstance(FMUInstance):
         super()._failed(function, status)
 
 
-class CheckedInstance3(FMU3Instance):
-    """``CheckedInstance`` for an FMI 3.0 FMU (fmi3Warning let through and recorded)."""
-
-    def __init__(self, path, name: str, warnings: list):
-        self.warnings = warnings
-        super().__init__(path, name)
-
-    def _failed(self, function: str, status: int):
-        if status == 1:
-            self.warnings.append((function, self.take_messages()))
-            return
-        super()._failed(function, status)
+class CheckedInstance(_WarningsRecorded, FMUInstance):
+    """An ``FMUInstance`` (FMI 2.0) whose warnings are recorded, not raised."""
 
 
-class CheckedInstance(FMUInstance):
-    """An ``FMUInstance`` that lets fmi2Warning through (FMI 2.0.4 section 2.1.3: the computation can continue)
-    and records it in ``warnings`` as (function, log messages); every other status above fmi2OK still raises."""
-
-    def __init__(self, path, name: str, warnings: list):
-        self.warnings = warnings
-        super().__init__(path, name)
-
-    def _failed(self, function: str, status: int):
-        if status == 1:
-            self.warnings.append((function, self.take_messages()))
-            return
-        super()._failed(function, status)
+class CheckedInstance3(_WarningsRecorded, FMU3Instance):
+    """An ``FMU3Instance`` (FMI 3.0) whose warnings are recorded, not raised."""
 
 
 class Exerciser:
