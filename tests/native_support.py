@@ -10,7 +10,7 @@ import fmpy
 
 from harness.packaging.native_fmu import build_native_fmus
 
-NATIVE_MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
+NATIVE_MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController", "SensorController")
 HOST_SOURCE = Path(__file__).parent / "native" / "fmi2_host.c"
 _BUILDS: dict[str, dict[str, Path]] = {}
 

@@ -1,4 +1,5 @@
-/* AdaptiveRobustController: the seed's adaptive-robust law (Eqs. 20-29, corrected as in DESIGN.md section 3),
+/* AdaptiveRobustController: law = feedforward (1, the default) is fmu_controller/robust.py, ported in
+ * feedforward.h; law = seed (2) is (Eqs. 20-29, corrected as in DESIGN.md section 3),
  * ported from laws.py AdaptiveRobustLaw with the same operations in the same order:
  *
  *   sigma   = qd + Lambda q                          (Eq. 22 corrected)
@@ -11,14 +12,21 @@
  *
  * Gains are read from the variables at every call (a tunable change continues the law's state, as the Python
  * FMU's rebuilt law with set_state does). */
-#include "controller.h"
+#include "feedforward.h"
 
 typedef struct {
-    double t, t0, mu_hat[3], eps;
+    double t, t0, mu_hat[3], eps; /* law = seed */
+    FFState ff;                   /* law = feedforward */
 } Core;
+
+#define SEED(values) ((values)[VR_law] == 2.0)
 
 static void reset(Core* s, const double* values, double t0)
 {
+    if (!SEED(values)) {
+        ff_reset(&s->ff, values, t0);
+        return;
+    }
     s->t = s->t0 = t0;
     for (int i = 0; i < 3; i++) s->mu_hat[i] = values[VR_mu0[i]];
     s->eps = values[VR_epsilon0];
@@ -37,15 +45,23 @@ static void terms(const double* values, double* sigma, double* ns, double S[3])
 
 static int initialize(void* core, const double* values, double t0, char* msg)
 {
-    (void)msg;
+    if (!SEED(values) && ff_check(values, msg)) return 1;
     reset((Core*)core, values, t0);
     return 0;
 }
 
 static int step(void* core, const double* values, double t, double h, char* msg)
 {
-    (void)msg;
     Core* s = (Core*)core;
+    if (!SEED(values)) {
+        double q[NDOF], qd[NDOF];
+        read_state(values, q, qd);
+        if (ff_advance(&s->ff, values, t + h, q, qd, values[VR_Omega], values[VR_Omega_dot])) {
+            snprintf(msg, FMU_MSG, "the nominal quasi-static stiffness K(Omega, Omega_dot) is singular");
+            return 1;
+        }
+        return 0;
+    }
     double t_new = t + h, dt = t_new - s->t, sigma[NDOF], ns, S[3];
     terms(values, sigma, &ns, S);
     if (dt > 0.0)
@@ -57,12 +73,22 @@ static int step(void* core, const double* values, double t, double h, char* msg)
 
 static int outputs(const void* core, double* values, fmu_mode mode, double time, char* msg)
 {
-    (void)msg;
     Core preview; /* before initialisation: the law reset at the start time, from the current values */
     const Core* s = (const Core*)core;
     if (mode < FMU_STEPPING) {
         reset(&preview, values, time);
         s = &preview;
+    }
+    if (!SEED(values)) {
+        double q[NDOF], qd[NDOF];
+        FFEval e;
+        read_state(values, q, qd);
+        if (ff_evaluate(&s->ff, values, q, qd, values[VR_Omega], values[VR_Omega_dot], &e)) {
+            snprintf(msg, FMU_MSG, "the nominal quasi-static stiffness K(Omega, Omega_dot) is singular");
+            return 1;
+        }
+        for (int c = 0; c < N_CHANNELS; c++) values[VR_v_a[c]] = e.v[c];
+        return 0;
     }
     double sigma[NDOF], ns, S[3], g[NDOF];
     terms(values, sigma, &ns, S);

@@ -18,6 +18,7 @@
 
 #define NDOF (2 * N_MODES)
 
+#ifdef VR_q1_1 /* a controller that reads the plant's coordinates (not SensorController) */
 /* q = [q1, q2], qd = [q1_dot, q2_dot]: the plant's coordinates, in the plant's output order */
 static void read_state(const double* values, double* q, double* qd)
 {
@@ -28,6 +29,7 @@ static void read_state(const double* values, double* q, double* qd)
         qd[N_MODES + k] = values[VR_q2_dot[k]];
     }
 }
+#endif
 
 #ifdef HAS_K_PINV
 /* v_a = sat_vmax(pinv(K_pea) g): the generalised force -P g on the actuated subspace (laws.py _voltage) */

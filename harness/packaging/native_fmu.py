@@ -41,16 +41,19 @@ from harness.packaging.metadata import AUTHOR, PROJECT_VERSION, BuildError
 #: or they only enter the hub profile / the saturation bound); every other plant parameter is compiled in.
 PLANT_RUNTIME = ("U", "omega", "t_spinup", "spinup_profile", "flow_profile", "v_max", "damping_beta",
                  "piezo_stiffness")  # a kernel data set per value is compiled in (harness/native_plant.py)
-#: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max and
-#: piezo_stiffness: the patch basis's functions are the modes of the nominal structure, so K_pea differs with and
-#: without the layers' stiffness, and a pseudo-inverse per value is compiled in (as the plant's kernel data).
-CONTROLLER_RUNTIME = ("v_max", "piezo_stiffness")
+#: The controllers' nominal plant parameters are compiled in (they define the actuator matrix) except v_max,
+#: piezo_stiffness, U and damping_beta: the patch basis's functions are the modes of the nominal structure, so K_pea
+#: differs with and without the layers' stiffness, and a data set per value is compiled in (as the plant's kernel
+#: data); the default law's and the observer's nominal model is polynomial in U and damping_beta, whose coefficients
+#: are compiled in (harness/packaging/native_controller.py). PD has neither U nor damping_beta.
+CONTROLLER_RUNTIME = ("v_max", "piezo_stiffness", "U", "damping_beta")
 
 MODEL_SOURCES = {
     "RotatingPipe": ("fmu_plant/native/rotating_pipe.c",),
     "AdaptiveRobustController": ("fmu_controller/native/adaptive_robust.c",),
     "PDController": ("fmu_controller/native/pd.c",),
     "PassiveController": ("fmu_controller/native/passive.c",),
+    "SensorController": ("fmu_controller/native/sensor.c",),
 }
 COMMON_SOURCES = ("fmu_common/native/fmi2_cosim.c",)
 INCLUDE_DIRS = ("fmu_common/native", "fmu_controller/native", "fmu_plant/native", "fmu_plant/kernel")
@@ -247,6 +250,10 @@ def model_config(model: str, slave, ports, guid: str, n_modes: int) -> str:
         for stiff in (False, True):
             K = nominal_actuator_matrix(params.replace(piezo_stiffness=stiff), slave.n_modes, slave.basis)
             parts.append(_matrix(f"K_PINV_{'STIFF' if stiff else 'BARE'}", np.linalg.pinv(K).tolist()))
+    if model in ("AdaptiveRobustController", "SensorController"):
+        from harness.packaging.native_controller import controller_data
+
+        parts.append(controller_data(slave, observer=model == "SensorController"))
     if model == "RotatingPipe":
         from harness.packaging.native_plant import plant_config
 

@@ -1,0 +1,215 @@
+/* SensorController: the default law (feedforward.h) on a Kalman estimate from the sensor voltages v_s and the hub
+ * motion (fmu_controller/observer.py SensorBasedLaw, ported with the same operations in the same order).
+ *
+ * Nominal model about q = 0 (model_config.h: M, M^-1, K_pea, H, and the coefficients of K, P, C as polynomials in
+ * the run-time U and damping_beta, per piezo_stiffness; harness/packaging/native_controller.py):
+ *     M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a,   v_s = H q
+ * Per step, with x = [q, qd] (2m), m = 2n:
+ *     update:  S = H' P^- H'^T + diag(sigma_s^2 + (sigma_rel v_s)^2),  K = (S^-1 H' P^-)^T,
+ *              x = x^- + K (v_s - H' x^-),  P = sym(P^- - K H' P^-)
+ *     law:     v_a = the default law on (q, qd) = x
+ *     predict: (F, G) of one Newmark step (average acceleration) of length h with the hub and v_a held, computed
+ *              here because they depend on Omega(t), Omega_dot(t), U, damping_beta;
+ *              x^- = F x + G (P - K_pea v_a),  P^- = F P F^T + sigma_f^2 G G^T
+ * The initial covariance uses sigma_q0 = 1e-8 m (observer.py's default; not a parameter of the Python FMU either).
+ */
+#include "feedforward.h"
+
+#define NX (2 * NDOF)
+#define SIGMA_Q0 1e-8
+
+typedef struct {
+    FFState law;
+    double t, t0, x_pred[NX], P_pred[NX * NX];
+} Core;
+
+static void reset(Core* s, const double* values, double t0)
+{
+    ff_reset(&s->law, values, t0);
+    s->t = s->t0 = t0;
+    for (int i = 0; i < NX; i++) s->x_pred[i] = 0.0;
+    for (int i = 0; i < NX * NX; i++) s->P_pred[i] = 0.0;
+    double a = SIGMA_Q0 * SIGMA_Q0, b = (SIGMA_Q0 / 0.1) * (SIGMA_Q0 / 0.1);
+    for (int i = 0; i < NDOF; i++) s->P_pred[i * NX + i] = a, s->P_pred[(NDOF + i) * NX + NDOF + i] = b;
+}
+
+/* C = A B (A: n x k, B: k x r, row-major; C distinct from A and B) */
+static void matmul(const double* A, const double* B, double* C, int n, int k, int r)
+{
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < r; j++) {
+            double x = 0.0;
+            for (int l = 0; l < k; l++) x += A[i * k + l] * B[l * r + j];
+            C[i * r + j] = x;
+        }
+}
+
+/* the Kalman update at the current time: x, P (observer.py _update) */
+static int update(const Core* s, const double* values, double* x, double* P)
+{
+    int st = ff_stiff(values);
+    const double(*H)[NDOF] = OB_H[st];
+    double HP[N_CHANNELS * NX], S[N_CHANNELS * N_CHANNELS], Kt[N_CHANNELS * NX], r[N_CHANNELS];
+    const double* Pp = s->P_pred;
+    for (int c = 0; c < N_CHANNELS; c++)
+        for (int j = 0; j < NX; j++) {
+            double v = 0.0;
+            for (int a = 0; a < NDOF; a++) v += H[c][a] * Pp[a * NX + j];
+            HP[c * NX + j] = v;
+        }
+    double ss = values[VR_sigma_s], sr = values[VR_sigma_rel];
+    for (int c = 0; c < N_CHANNELS; c++) {
+        double vs = values[VR_v_s[c]], hx = 0.0;
+        for (int d = 0; d < N_CHANNELS; d++) {
+            double v = 0.0;
+            for (int a = 0; a < NDOF; a++) v += HP[c * NX + a] * H[d][a];
+            S[c * N_CHANNELS + d] = v;
+        }
+        S[c * N_CHANNELS + c] += ss * ss + (sr * vs) * (sr * vs);
+        for (int a = 0; a < NDOF; a++) hx += H[c][a] * s->x_pred[a];
+        r[c] = vs - hx;
+    }
+    for (int i = 0; i < N_CHANNELS * NX; i++) Kt[i] = HP[i];
+    if (!dense_solve(S, Kt, N_CHANNELS, NX)) return 1; /* Kt = S^-1 H' P^- = K^T */
+    for (int i = 0; i < NX; i++) {
+        double v = 0.0;
+        for (int c = 0; c < N_CHANNELS; c++) v += Kt[c * NX + i] * r[c];
+        x[i] = s->x_pred[i] + v;
+    }
+    double Q[NX * NX];
+    for (int i = 0; i < NX; i++)
+        for (int j = 0; j < NX; j++) {
+            double v = 0.0;
+            for (int c = 0; c < N_CHANNELS; c++) v += Kt[c * NX + i] * HP[c * NX + j];
+            Q[i * NX + j] = Pp[i * NX + j] - v;
+        }
+    for (int i = 0; i < NX; i++)
+        for (int j = 0; j < NX; j++) P[i * NX + j] = 0.5 * (Q[i * NX + j] + Q[j * NX + i]);
+    return 0;
+}
+
+/* (F, G) of one Newmark step of length h (observer.py NominalDynamics.step_map); also the load P(Om, Omd) */
+static int step_map(const double* values, double Om, double Omd, double h, double* F, double* G, double* load)
+{
+    int st = ff_stiff(values);
+    double U = values[VR_U], beta = values[VR_damping_beta];
+    double K[NDOF * NDOF], C[NDOF * NDOF], T[NDOF * NDOF], A[NDOF * NDOF];
+    ff_stiffness(values, Om, Omd, K, load);
+    for (int a = 0; a < NDOF; a++)
+        for (int b = 0; b < NDOF; b++) {
+            double c[2];
+            for (int i = 0; i < 2; i++)
+                c[i] = OB_C[st][0][i][a][b] + U * OB_C[st][1][i][a][b] + U * U * OB_C[st][2][i][a][b] +
+                       beta * OB_CB[st][i][a][b];
+            C[a * NDOF + b] = c[0] + Om * c[1];
+        }
+    for (int a = 0; a < NDOF; a++)
+        for (int b = 0; b < NDOF; b++) {
+            A[a * NDOF + b] = OB_M[st][a][b] + 0.5 * h * C[a * NDOF + b] + 0.25 * h * h * K[a * NDOF + b];
+            T[a * NDOF + b] = a == b ? 1.0 : 0.0;
+        }
+    if (!dense_solve(A, T, NDOF, NDOF)) return 1; /* T = (M + h/2 C + h^2/4 K)^-1 */
+    const double* Mi = &OB_MINV[st][0][0];
+    double A0x[NDOF * NDOF], A0v[NDOF * NDOF], E[NDOF * NDOF], W[NDOF * NDOF], R[NDOF * NDOF];
+    double A1x[NDOF * NDOF], A1v[NDOF * NDOF], A1f[NDOF * NDOF];
+    matmul(Mi, K, A0x, NDOF, NDOF, NDOF);
+    matmul(Mi, C, A0v, NDOF, NDOF, NDOF);
+    for (int i = 0; i < NDOF * NDOF; i++) {
+        A0x[i] = -A0x[i], A0v[i] = -A0v[i];
+        E[i] = C[i] * (0.5 * h) + K[i] * (0.25 * h * h);
+    }
+    matmul(E, A0x, W, NDOF, NDOF, NDOF);
+    for (int i = 0; i < NDOF * NDOF; i++) R[i] = -K[i] - W[i];
+    matmul(T, R, A1x, NDOF, NDOF, NDOF);
+    matmul(E, A0v, W, NDOF, NDOF, NDOF);
+    for (int i = 0; i < NDOF * NDOF; i++) R[i] = -C[i] - K[i] * h - W[i];
+    matmul(T, R, A1v, NDOF, NDOF, NDOF);
+    matmul(E, Mi, W, NDOF, NDOF, NDOF);
+    for (int i = 0; i < NDOF * NDOF; i++) R[i] = (i % (NDOF + 1) == 0 ? 1.0 : 0.0) - W[i];
+    matmul(T, R, A1f, NDOF, NDOF, NDOF);
+    for (int a = 0; a < NDOF; a++)
+        for (int b = 0; b < NDOF; b++) {
+            int k = a * NDOF + b;
+            double I = a == b ? 1.0 : 0.0, sx = A0x[k] + A1x[k], sv = A0v[k] + A1v[k], sf = Mi[k] + A1f[k];
+            F[a * NX + b] = I + 0.25 * h * h * sx;
+            F[a * NX + NDOF + b] = h * I + 0.25 * h * h * sv;
+            F[(NDOF + a) * NX + b] = 0.5 * h * sx;
+            F[(NDOF + a) * NX + NDOF + b] = I + 0.5 * h * sv;
+            G[a * NDOF + b] = 0.25 * h * h * sf;
+            G[(NDOF + a) * NDOF + b] = 0.5 * h * sf;
+        }
+    return 0;
+}
+
+static int initialize(void* core, const double* values, double t0, char* msg)
+{
+    if (ff_check(values, msg)) return 1;
+    reset((Core*)core, values, t0);
+    return 0;
+}
+
+static int singular(char* msg, const char* what)
+{
+    snprintf(msg, FMU_MSG, "the observer's %s is singular", what);
+    return 1;
+}
+
+static int step(void* core, const double* values, double t, double h, char* msg)
+{
+    Core* s = (Core*)core;
+    double x[NX], P[NX * NX], Om = values[VR_Omega], Omd = values[VR_Omega_dot], t_new = t + h;
+    FFEval e;
+    if (update(s, values, x, P)) return singular(msg, "innovation covariance");
+    if (ff_evaluate(&s->law, values, x, x + NDOF, Om, Omd, &e) ||
+        ff_advance(&s->law, values, t_new, x, x + NDOF, Om, Omd))
+        return singular(msg, "quasi-static stiffness K(Omega, Omega_dot)");
+    double dt = t_new - s->t;
+    if (dt > 0.0) {
+        double F[NX * NX], G[NX * NDOF];
+        double load[NDOF], f[NDOF], FP[NX * NX];
+        if (step_map(values, Om, Omd, dt, F, G, load)) return singular(msg, "Newmark matrix");
+        int st = ff_stiff(values);
+        for (int a = 0; a < NDOF; a++) {
+            double v = 0.0;
+            for (int c = 0; c < N_CHANNELS; c++) v += QS_KPEA[st][a][c] * e.v[c];
+            f[a] = load[a] - v;
+        }
+        for (int i = 0; i < NX; i++) {
+            double v = 0.0, w = 0.0;
+            for (int j = 0; j < NX; j++) v += F[i * NX + j] * x[j];
+            for (int j = 0; j < NDOF; j++) w += G[i * NDOF + j] * f[j];
+            s->x_pred[i] = v + w;
+        }
+        double sf2 = values[VR_sigma_f] * values[VR_sigma_f];
+        matmul(F, P, FP, NX, NX, NX);
+        for (int i = 0; i < NX; i++)
+            for (int j = 0; j < NX; j++) {
+                double v = 0.0, w = 0.0;
+                for (int l = 0; l < NX; l++) v += FP[i * NX + l] * F[j * NX + l];
+                for (int l = 0; l < NDOF; l++) w += (G[i * NDOF + l] * sf2) * G[j * NDOF + l];
+                s->P_pred[i * NX + j] = v + w;
+            }
+    }
+    s->t = t_new;
+    return 0;
+}
+
+static int outputs(const void* core, double* values, fmu_mode mode, double time, char* msg)
+{
+    Core preview; /* before initialisation: the law reset at the start time, from the current values */
+    const Core* s = (const Core*)core;
+    if (mode < FMU_STEPPING) {
+        reset(&preview, values, time);
+        s = &preview;
+    }
+    double x[NX], P[NX * NX];
+    FFEval e;
+    if (update(s, values, x, P)) return singular(msg, "innovation covariance");
+    if (ff_evaluate(&s->law, values, x, x + NDOF, values[VR_Omega], values[VR_Omega_dot], &e))
+        return singular(msg, "quasi-static stiffness K(Omega, Omega_dot)");
+    for (int c = 0; c < N_CHANNELS; c++) values[VR_v_a[c]] = e.v[c];
+    return 0;
+}
+
+const fmu_model FMU_MODEL = {MODEL_IDENTIFIER, MODEL_GUID, VARIABLES, N_VARIABLES, sizeof(Core),
+                             NULL, NULL, initialize, step, outputs};
