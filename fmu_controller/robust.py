@@ -159,8 +159,9 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
             _reject("v_fb_max", v_fb_max, f"a finite number in [0, v_max = {self.v_max:g}] V")
         self.k_leak = _positive_scalar("k_leak", k_leak, allow_zero=True)
         self.mu_max = _diag_gain("mu_max", mu_max, 3, allow_zero=True, allow_scalar=False)
-        if np.any(self.mu0 > self.mu_max):
-            _reject("mu0", list(self.mu0), f"entries <= mu_max = {list(self.mu_max)}")
+        for k in np.flatnonzero(self.mu0 > self.mu_max)[:1]:  # the native FMUs say the same (feedforward.h)
+            _reject(f"mu0[{k + 1}]", float(self.mu0[k]), f"at most mu_max[{k + 1}] = {float(self.mu_max[k])!r} (the "
+                    "projection bound of the adaptation)")
         self.eps_min = _positive_scalar("eps_min", eps_min, allow_zero=True)
         self.slew = math.inf if slew == math.inf else _positive_scalar("slew", slew)  # V/s; inf: no limit
         self._cache = None

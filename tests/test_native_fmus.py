@@ -32,6 +32,7 @@ HOST_CASES = {
     "AdaptiveRobustController": ("v_a[1]", {"q2[1]": 2e-3, "q2[2]": -1e-4, "q2_dot[1]": 1e-2}),
     "PDController": ("v_a[2]", {"q2[1]": 2e-3, "q2_dot[1]": 1e-2}),
     "PassiveController": ("v_a[1]", {"q2[1]": 2e-3}),
+    "SensorController": ("v_a[1]", {"v_s[1]": 0.3, "v_s[2]": -0.2, "Omega": 0.5, "Omega_dot": 0.1}),
 }
 
 
@@ -132,11 +133,14 @@ def test_same_variables_as_the_python_fmu(native, python_fmus, model):
         assert _section(native[model], section) == _section(python_fmus[model], section), section
     assert [(o.variable.name, [d.name for d in o.dependencies]) for o in nat.outputs] == \
         [(o.variable.name, [d.name for d in o.dependencies]) for o in py.outputs]
-    if model in ("AdaptiveRobustController", "PDController"):
+    if model in ("AdaptiveRobustController", "PDController", "SensorController"):
         # the nominal structure the patch-basis K_pea is computed for; piezo_stiffness stays settable (two compiled)
-        assert set(fixed) == {"L", "r_out", "r_in", "EI", "rho", "rho_fluid", "m_tip", "piezo_x0", "piezo_length",
-                              "piezo_width", "piezo_thickness", "piezo_E", "piezo_rho", "piezo_e31"}
-        assert "piezo_stiffness" not in fixed
+        structure = {"L", "r_out", "r_in", "EI", "rho", "rho_fluid", "m_tip", "piezo_x0", "piezo_length",
+                     "piezo_width", "piezo_thickness", "piezo_E", "piezo_rho", "piezo_e31"}
+        if model != "PDController":  # the default law's quasi-static model also needs the static plant
+            structure |= {"r_hub", "piezo_eps33", "end_velocity"}
+        assert set(fixed) == structure
+        assert {"piezo_stiffness", "v_max", "U", "damping_beta"}.isdisjoint(fixed)
     if model == "RotatingPipe":
         assert {"U", "omega", "t_spinup", "v_max", "damping_beta"}.isdisjoint(fixed) and "L" in fixed
 
@@ -177,15 +181,40 @@ def test_controller_voltages_equal_the_python_law(native, python_fmus, model):
             assert np.max(np.abs(py)) > 1.0
 
 
+def _drive_sensor(fmu: Path, steps: int = 400, **parameters) -> np.ndarray:
+    """SensorController under moving sensor voltages and a spinning hub, v_a read before every step."""
+    inst = Instance(fmu, "drive").initialize(**parameters)
+    out = []
+    for k in range(steps):
+        t = k * H
+        inst.set_values({"v_s[1]": 40.0 * math.sin(30.0 * t), "v_s[2]": -25.0 * math.cos(17.0 * t) + 5.0,
+                         "Omega": 0.8 * t, "Omega_dot": 0.8 + 0.1 * math.sin(t)})
+        out.append([inst.get("v_a[1]"), inst.get("v_a[2]")])
+        inst.step(H)
+        if k == 200:
+            inst.set_values({"U": 0.8, "v_max": 150.0})  # the tunables: a new nominal model, the state continues
+    inst.close()
+    return np.array(out)
+
+
+@pytest.mark.parametrize("parameters", ({}, {"v_max": 1e4, "piezo_stiffness": False}, {"damping_beta": 2e-3}))
+def test_sensor_controller_voltages_equal_the_python_observer(native, python_fmus, parameters):
+    py = _drive_sensor(python_fmus["SensorController"], **parameters)
+    nat = _drive_sensor(native["SensorController"], **parameters)
+    scale = max(1.0, np.max(np.abs(py)))
+    assert np.max(np.abs(py)) > 1.0
+    assert np.max(np.abs(py - nat)) <= 1e-12 * scale
+
+
 # -- bad calls: the Python FMU's messages, fmi2Error, and the instance stays usable --------------------------
 def _bad_calls(inst: Instance, model: str) -> list[tuple[str, int, str]]:
     """A fixed sequence of refused calls; returns (call, status, last error message) of each."""
     f = inst.fmu
-    an_input = "v_a[1]" if model == "RotatingPipe" else "q2[1]"
+    an_input = {"RotatingPipe": "v_a[1]", "SensorController": "v_s[1]"}.get(model, "q2[1]")
     an_output = "tip_lateral" if model == "RotatingPipe" else "v_a[1]"
     tunable = "v_max" if model != "PassiveController" else None
     fixed = {"RotatingPipe": "omega", "AdaptiveRobustController": "K_epsilon", "PDController": None,
-             "PassiveController": None}[model]
+             "PassiveController": None, "SensorController": "sigma_f"}[model]
     calls = [
         ("step before init", lambda: f.doStep(0.0, H)),
         ("exit without enter", lambda: f.exitInitializationMode()),
@@ -233,6 +262,13 @@ def _bad_calls(inst: Instance, model: str) -> list[tuple[str, int, str]]:
     attempt("past stopTime", lambda: (f.reset(), f.setupExperiment(startTime=0.0, stopTime=0.5 * H),
                                       f.enterInitializationMode(), f.exitInitializationMode(), f.doStep(0.0, H)))
     attempt("stopTime before start", lambda: (f.reset(), f.setupExperiment(startTime=1.0, stopTime=0.5)))
+    if model in ("AdaptiveRobustController", "SensorController"):  # the default law's gains, on a fresh instance
+        f.reset()
+        attempt("zero Lambda_dev", lambda: inst.set_values({"Lambda_dev[4]": 0.0}))
+        attempt("zero sigma_s" if model == "SensorController" else "negative k_I",
+                lambda: inst.set_values({"sigma_s": 0.0} if model == "SensorController" else {"k_I": -1.0}))
+        attempt("mu0 above mu_max", lambda: (f.setupExperiment(startTime=0.0), f.enterInitializationMode(),
+                                             inst.set_values({"mu0[1]": 0.05}), f.exitInitializationMode()))
     f.reset()
     f.setupExperiment(startTime=0.0)
     if model == "RotatingPipe":
