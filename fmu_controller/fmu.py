@@ -99,7 +99,7 @@ class ControllerSlave(GuardedSlave):
     def define_ports(self):
         nc = PipeModel.N_CHANNELS
         ports = self.coordinate_ports()
-        inputs = [p.name for p in ports]
+        inputs = [p.name for p in ports if p.causality == "input"]  # not the constants basis, n_modes
         for name, unit, text in self.hub_inputs():
             ports.append(Port(name, "Real", "input", "continuous", unit=unit, start=0.0, group="Inputs",
                               description=f"{text}; connect RotatingPipe.{name}"))

@@ -28,7 +28,7 @@ from harness.packaging.fmi3_fmu import build_fmi3_fmus, validate_fmi3
 from harness.studies.run import run_scenario
 from harness.studies.scenarios import load
 
-MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController")
+MODELS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController", "SensorController")
 MINGW, WINE = shutil.which("x86_64-w64-mingw32-gcc"), shutil.which("wine")
 HOST = Path(__file__).parent / "native" / "fmi3_host.c"
 STOP = float(os.environ.get("PIPECOSIM_FMI3_AGREEMENT_STOP", "2.0"))
@@ -240,7 +240,7 @@ def test_pipe_cosim_check_passes_every_fmi3_fmu_with_the_fmi3_calls(fmi3, capsys
 
     summary = out.strip().splitlines()[-1]
     passed = len(MODELS) * (len(CHECK_IDS) + 1) - 1  # + the exit line; 1 n/a: Passive has no fixed parameter
-    assert summary.startswith(f"pipe-cosim check: 4 FMU(s): {passed} passed, 0 failed"), summary
+    assert summary.startswith(f"pipe-cosim check: {len(MODELS)} FMU(s): {passed} passed, 0 failed"), summary
     assert "fmi3DoStep past a defined stopTime: stopTime = 0.002 s defined" in out
     assert "fmi3SerializeFMUState/fmi3DeserializeFMUState into a fresh instance" in out
     assert "fmi3EnterConfigurationMode in Step Mode: fmi3EnterConfigurationMode returned fmi3Error" in out
@@ -267,10 +267,10 @@ def test_ssp_over_the_fmi3_set_runs_like_the_fmi2_pair(fmi3, native, tmp_path):
     ssd = ET.fromstring(zipfile.ZipFile(path).read("SystemStructure.ssd"))
     ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
     ends = {(c.get("startConnector"), c.get("endConnector")) for c in ssd.iterfind(".//ssd:Connection", ns)}
-    assert ends == {(a, a) for a in ("q1", "q2", "q1_dot", "q2_dot", "v_a")}  # one connection per array
+    assert ends == {(a, a) for a in ("q1", "q2", "q1_dot", "q2_dot", "v_a", "Omega", "Omega_dot")}  # one per array
     ssp = load_ssp(path)
     try:
-        assert len(ssp.connections) == 4 * 3 + 2  # read back element by element
+        assert len(ssp.connections) == 4 * 3 + 2 + 2  # read back element by element (and the hub motion)
         scenario = system_scenario(ssp).with_(stop_time=STOP)
         got = run_scenario(scenario, None, None, None, progress=False, ssp=ssp)
     finally:
@@ -305,6 +305,8 @@ HOST_CASES = {"RotatingPipe": PLANT_CASE}
 for _ctl in ("AdaptiveRobustController", "PDController", "PassiveController"):
     HOST_CASES[_ctl] = dict(steps=50, h=1e-3, inputs={"q2": [2e-3, -1e-4, 0.0], "q2_dot": [1e-2, 0.0, 0.0]},
                             output="v_a")
+HOST_CASES["SensorController"] = dict(steps=50, h=1e-3, inputs={"v_s": [0.3, -0.2], "Omega": [0.5], "Omega_dot": [0.1]},
+                                      output="v_a")
 
 
 def _host_args(fmu, case=PLANT_CASE):
