@@ -19,6 +19,7 @@ from harness.cosim.ssp import load_ssp
 from harness.cosim.system import System
 from harness.cosim.tables import TableInputs
 from harness.errors import FMUCallError, HarnessError, ScenarioError
+from harness.packaging.variants import pick_variant
 from harness.studies import metrics as metrics_mod
 from harness.studies.scenarios import Scenario, load, open_inputs
 
@@ -252,11 +253,14 @@ def run_command(args) -> int:
         requested = set(args.names or scenarios)
         fmu_dir = Path(args.fmu_dir)
         runs = [with_run_options(scenarios[name], args, controller=name in requested) for name in order]
-        paths = {}
+        found, paths = {}, {}
         for s in runs:  # resolve (and build) every FMU before time zero of the first run
-            for ref in (s.plant, s.controller):
-                if ref not in paths:
-                    paths[ref] = fmu_path(ref, fmu_dir) if ssp is None else Path(ref)
+            for ref, own in ((s.plant, s.plant_parameters), (s.controller, s.controller_parameters)):
+                if ref not in found:
+                    found[ref] = fmu_path(ref, fmu_dir) if ssp is None else Path(ref)
+                # a native FMU compiles the geometry in: the variant built with the scenario's values
+                paths[s.name, ref] = found[ref] if ssp is not None else pick_variant(found[ref],
+                                                                                     {**s.parameters, **own})
     except HarnessError as exc:
         print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
         if ssp is not None:
@@ -265,8 +269,8 @@ def run_command(args) -> int:
 
     out = Path(args.out)
     wall0 = time.perf_counter()
-    jobs = [(s, paths[s.plant], paths[s.controller], out / s.name, settings, s.name in requested, ssp)
-            for s in runs]
+    jobs = [(s, paths[s.name, s.plant], paths[s.name, s.controller], out / s.name, settings, s.name in requested,
+             ssp) for s in runs]
     try:
         done = _run_all(jobs, args.jobs, progress=not args.no_progress)
     except KeyboardInterrupt:

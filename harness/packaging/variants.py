@@ -1,0 +1,79 @@
+"""Build variants of the native and FMI 3.0 FMUs, and picking the one whose compiled-in values fit a scenario.
+
+The native FMUs compile in the parameters that change the shape functions or the integrals (geometry, materials,
+the patch; harness/packaging/native_fmu.py): each accepts only its built value. ``pipe-cosim build`` therefore
+also writes one variant per entry of ``VARIANTS`` into a sub-folder of the same name (``dist/native/layers-1m/``,
+``dist/fmi3/layers-1m/``), built with those values as ``--set``; the shipped scenarios need nothing else
+(tests/test_native_variants.py checks that every scenario fits the default build or a variant).
+
+``pick_variant(path, parameters)``: for a project FMU ``<dir>/<Model>.fmu`` and the parameter values a scenario
+sets, the first of ``<dir>/<Model>.fmu``, ``<dir>/<variant>/<Model>.fmu`` (in name order) whose compiled-in values
+all equal the scenario's. The match is read from each FMU's own model description (a compiled-in parameter is a
+parameter whose description says "compiled into this native FMU"; its start is the built value), so a variant
+built by hand with ``pipe-cosim build --native --set ... --out <dir>/NAME`` is found too (any depth below <dir>).
+A Python FMU compiles nothing in and is returned as it is.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from harness.errors import ScenarioError
+
+#: name -> the --set values of the variant (the layers-1m scenarios: full-length layers)
+VARIANTS: dict[str, dict[str, float]] = {"layers-1m": {"piezo_x0": 0.0, "piezo_length": 1.0}}
+MARK = "compiled into this native FMU"
+_CACHE: dict[tuple[str, float], dict[str, str]] = {}
+
+
+def compiled_in(path) -> dict[str, str]:
+    """{name: start text} of the parameters compiled into an FMU (empty for a Python FMU); cached per file."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    path = Path(path)
+    key = (str(path.resolve()), path.stat().st_mtime)
+    if key not in _CACHE:
+        root = ET.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+        out = {}
+        for v in root.find("ModelVariables"):
+            if v.get("causality") == "parameter" and MARK in (v.get("description") or ""):
+                start = v.get("start")
+                if start is None:  # FMI 2.0: the start is on the type element
+                    start = next((c.get("start") for c in v if c.get("start") is not None), None)
+                if start is not None:
+                    out[v.get("name")] = start
+        _CACHE[key] = out
+    return _CACHE[key]
+
+
+def _same(start: str, value) -> bool:
+    if start in ("true", "false"):
+        return value.lower() == start if isinstance(value, str) else bool(value) == (start == "true")
+    try:
+        return float(start) == float(value)
+    except (TypeError, ValueError):
+        return str(value) == start
+
+
+def mismatches(path, parameters: dict) -> list[tuple[str, object, str]]:
+    """(name, scenario value, compiled-in value) of every compiled-in parameter the scenario sets otherwise."""
+    fixed = compiled_in(path)
+    return [(k, v, fixed[k]) for k, v in parameters.items() if k in fixed and not _same(fixed[k], v)]
+
+
+def pick_variant(path, parameters: dict) -> Path:
+    """The FMU of ``path``'s model whose compiled-in values fit ``parameters`` (module docstring)."""
+    path = Path(path)
+    wrong = mismatches(path, parameters)
+    if not wrong:
+        return path
+    for candidate in sorted(path.parent.glob(f"**/{path.name}")):  # native variants only (a Python FMU has none)
+        if candidate != path and compiled_in(candidate) and not mismatches(candidate, parameters):
+            return candidate
+    name, value, built = wrong[0]
+    flag = "--fmi3" if path.parent.name == "fmi3" else "--native"
+    sets = " ".join(f"--set {k}={v}" for k, v, _ in wrong)
+    raise ScenarioError(
+        f"{name} = {value!r} is compiled into {path} as {built}, and no variant under {path.parent}/ has it; build one "
+        f"there with pipe-cosim build {flag} {sets} --out {path.parent}/NAME (or run the Python FMUs)")
