@@ -484,19 +484,8 @@ def run_fmi3_build(args, required: bool) -> int:
             return 2
         print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 of the FMI 3.0 pair (pipe-cosim run --system "
               f"{ssp})")
-    if not settings:  # the variants the shipped scenarios need (harness/packaging/variants.py)
-        from harness.packaging.variants import VARIANTS
+    if not settings:  # the variants the shipped scenarios need
+        from harness.packaging.variants import build_variants
 
-        for name, values in VARIANTS.items():
-            try:
-                built = build_fmi3_fmus(out / name, args.modes, args.model or None, values, args.cc)
-            except BuildError as exc:
-                print(f"pipe-cosim build: error: variant {name}: {exc}", file=sys.stderr)
-                return 2
-            text = ", ".join(f"{k} = {v:g}" for k, v in values.items())
-            for path in built:
-                problems = validate_fmi3(path)
-                print(f"{path}  (FMI 3.0, native C, variant {name}: {text}): "
-                      + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
-                status = max(status, 1 if problems else 0)
+        status = max(status, build_variants(out, args, build_fmi3_fmus, validate_fmi3, "FMI 3.0, native C"))
     return status

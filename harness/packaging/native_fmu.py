@@ -455,19 +455,8 @@ def run_native_build(args, required: bool) -> int:
             print(f"pipe-cosim build: error: writing the native SSP failed: {exc}", file=sys.stderr)
             return 2
         print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 of the native pair, seed case {DEFAULT_SCENARIO}")
-    if not settings:  # the variants the shipped scenarios need (harness/packaging/variants.py)
-        from harness.packaging.variants import VARIANTS
+    if not settings:  # the variants the shipped scenarios need
+        from harness.packaging.variants import build_variants
 
-        for name, values in VARIANTS.items():
-            try:
-                built = build_native_fmus(out / name, args.modes, args.model or None, values, args.cc)
-            except BuildError as exc:
-                print(f"pipe-cosim build: error: variant {name}: {exc}", file=sys.stderr)
-                return 2
-            text = ", ".join(f"{k} = {v:g}" for k, v in values.items())
-            for path in built:
-                problems = validate_fmu(str(path))
-                print(f"{path}  (native C, variant {name}: {text}): "
-                      + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
-                status = max(status, 1 if problems else 0)
+        status = max(status, build_variants(out, args, build_native_fmus, validate_fmu, "native C"))
     return status

@@ -77,3 +77,28 @@ def pick_variant(path, parameters: dict) -> Path:
     raise ScenarioError(
         f"{name} = {value!r} is compiled into {path} as {built}, and no variant under {path.parent}/ has it; build one "
         f"there with pipe-cosim build {flag} {sets} --out {path.parent}/NAME (or run the Python FMUs)")
+
+
+def build_variants(out: Path, args, build, validate, label: str) -> int:
+    """``pipe-cosim build``: each of VARIANTS into ``out/<name>/`` with ``build`` (the native or FMI 3.0 builder of
+    ``args.model``), each FMU checked by ``validate``; returns the status (0, 1: problems, 2: a failed build)."""
+    import sys
+
+    from harness.packaging.metadata import BuildError
+
+    status = 0
+    for name, values in VARIANTS.items():
+        try:
+            built = build(out / name, args.modes, args.model or None, values, args.cc)
+        except BuildError as exc:
+            print(f"pipe-cosim build: error: variant {name}: {exc}", file=sys.stderr)
+            return 2
+        text = ", ".join(f"{k} = {v:g}" for k, v in values.items())
+        for path in built:
+            problems = validate(str(path))
+            print(f"{path}  ({label}, variant {name}: {text}): "
+                  + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
+            for p in problems:
+                print(f"    {p}")
+            status = max(status, 1 if problems else 0)
+    return status
