@@ -86,8 +86,14 @@ def build_variants(out: Path, args, build, validate, label: str) -> int:
 
     from harness.packaging.metadata import BuildError
 
+    from harness.packaging.build import MODELS
+    from harness.packaging.native_fmu import python_slave
+
+    known = {p.name for m in (args.model or MODELS) for p in python_slave(m, args.modes).ports}
     status = 0
     for name, values in VARIANTS.items():
+        if not set(values) & known:  # e.g. PassiveController alone: nothing of it is compiled in differently
+            continue
         try:
             built = build(out / name, args.modes, args.model or None, values, args.cc)
         except BuildError as exc:
