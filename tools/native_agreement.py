@@ -64,7 +64,8 @@ def main() -> int:
             cols.append(max(np.max(np.abs(series[v] - ref[v])) for v in ("v_a[1]", "v_a[2]")) / 200.0)
         worst = max(worst, *cols)
         print(f"{case:26s} " + " ".join(f"{c:10.2e}" for c in cols) + "  " + " / ".join(f"{w:.2f}" for w in walls))
-    print(f"worst deviation {worst:.2e} (accepted: <= 1e-9); peak tip deflections from {args.stop:g} s runs", flush=True)
+    print(f"worst deviation {worst:.2e} (accepted: <= 1e-9); peak tip deflections from {args.stop:g} s runs",
+          flush=True)
     return 0 if worst <= 1e-9 else 1
 
 

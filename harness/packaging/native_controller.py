@@ -14,7 +14,7 @@ Arrays (``m = 2 n`` coordinates, ``N`` channels; index ``s`` = piezo_stiffness, 
 
     QS_K[s][j][4][m][m], QS_P[s][j][4][m]   K_i, P_i of QuasiStaticModel (i: 1, Om, Om^2, Omd) per U^j
     QS_KPEA[s][m][N], QS_PINV[s][N][m], QS_TIP[s][m]
-    OB_M[s][m][m], OB_MINV[s][m][m]           the nominal mass matrix and its inverse of the nominal mass matrix (observer only)
+    OB_M[s][m][m], OB_MINV[s][m][m]          the nominal mass matrix and its inverse (observer only)
     OB_C[s][j][2][m][m]                      C0, C1 (C = C0 + Om C1) per U^j, at damping_beta = 0
     OB_CB[s][2][m][m]                        their damping_beta coefficient
     OB_H[s][N][m]                            sensor matrix H = K_pea^T / C_p
