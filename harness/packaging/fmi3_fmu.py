@@ -484,4 +484,8 @@ def run_fmi3_build(args, required: bool) -> int:
             return 2
         print(f"{ssp}  ({ssp.stat().st_size // 1024} KiB): SSP 1.0 of the FMI 3.0 pair (pipe-cosim run --system "
               f"{ssp})")
+    if not settings:  # the variants the shipped scenarios need
+        from harness.packaging.variants import build_variants
+
+        status = max(status, build_variants(out, args, build_fmi3_fmus, validate_fmi3, "FMI 3.0, native C"))
     return status
