@@ -71,11 +71,38 @@ def merged_rows(out_dir: Path, results: list[dict], command: str) -> list[dict]:
     new = {r["name"]: {"name": r["name"], "label": r.get("label", r["name"]), "description": r.get("description", ""),
                        "metrics": {k: _json_value(v) for k, v in (r.get("metrics") or {}).items()},
                        "figures": bool(r.get("figures")), "error": str(r["error"]) if r.get("error") else None,
-                       "command": command} for r in results}
+                       "fmus": r.get("fmus", ""), "fmu_notes": list(r.get("fmu_notes", ())), "command": command} for r in results}
     rows = [new.pop(r["name"]) if r.get("name") in new else r for r in old if isinstance(r, dict) and "name" in r]
     rows += list(new.values())
     path.write_text(json.dumps({"rows": rows}, indent=1) + "\n")
     return rows
+
+
+def fmu_notes(results: list[dict]) -> dict[str, list[str]]:
+    """{why an FMU is not the native one: [case, ...]} over the rows."""
+    grouped: dict[str, list[str]] = {}
+    for r in results:
+        for note in r.get("fmu_notes") or ():
+            grouped.setdefault(note, []).append(r["name"])
+    return grouped
+
+
+def fmu_lines(results: list[dict]) -> list[str]:
+    """The report's FMUs paragraph: which cases ran on the native FMUs, which on the Python FMUs and why."""
+    kinds: dict[str, list[str]] = {}
+    for r in results:
+        if r.get("fmus"):
+            kinds.setdefault(r["fmus"], []).append(r["name"])
+    if not kinds:
+        return []
+    names = {"native": "the native FMUs (dist/native/, plain C)", "python": "the Python FMUs (dist/)",
+             "native + python": "a native and a Python FMU"}
+    lines = ["", "## FMUs", ""]
+    lines += [f"- {len(cases)} case(s) on {names.get(kind, kind)}" + (": " + ", ".join(cases) if kind != "native"
+                                                                      else "") for kind, cases in kinds.items()]
+    for note, cases in fmu_notes(results).items():
+        lines.append(f"- {note}: {', '.join(cases)}")
+    return lines
 
 
 def write_report(out_dir: Path, results: list[dict], command: str = "pipe-cosim run") -> Path:
@@ -95,6 +122,7 @@ def write_report(out_dir: Path, results: list[dict], command: str = "pipe-cosim 
         "| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|",
     ]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
+    lines += fmu_lines(results)
     failed = [r for r in results if r.get("error")]
     if failed:
         lines += ["", "## Failed runs", ""]

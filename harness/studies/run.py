@@ -20,6 +20,8 @@ from harness.cosim.system import System
 from harness.cosim.tables import TableInputs
 from harness.errors import FMUCallError, HarnessError, ScenarioError
 from harness.studies import metrics as metrics_mod
+from harness.studies.fmu_choice import CHOICES, Choice, FMUChooser
+from harness.studies.report import fmu_notes
 from harness.studies.scenarios import Scenario, load, open_inputs
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController", "SensorController")
@@ -36,6 +38,7 @@ class RunResult:
     wall_time: float = 0.0
     metrics: dict = field(default_factory=dict)
     figures: list = field(default_factory=list)
+    finished: bool = False  # metrics (and figures) done
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -252,11 +255,13 @@ def run_command(args) -> int:
         requested = set(args.names or scenarios)
         fmu_dir = Path(args.fmu_dir)
         runs = [with_run_options(scenarios[name], args, controller=name in requested) for name in order]
-        paths = {}
+        chooser = FMUChooser(fmu_dir, getattr(args, "fmus", "native"), fmu_path)
+        choices = {}
         for s in runs:  # resolve (and build) every FMU before time zero of the first run
-            for ref in (s.plant, s.controller):
-                if ref not in paths:
-                    paths[ref] = fmu_path(ref, fmu_dir) if ssp is None else Path(ref)
+            choices[s.name] = (chooser.choose(s, settings) if ssp is None
+                               else Choice(Path(s.plant), Path(s.controller)))
+        for note, cases in fmu_notes([{"name": n, "fmu_notes": c.notes} for n, c in choices.items()]).items():
+            print(f"pipe-cosim run: {note}: {', '.join(cases)}", file=sys.stderr)
     except HarnessError as exc:
         print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
         if ssp is not None:
@@ -265,10 +270,10 @@ def run_command(args) -> int:
 
     out = Path(args.out)
     wall0 = time.perf_counter()
-    jobs = [(s, paths[s.plant], paths[s.controller], out / s.name, settings, s.name in requested, ssp)
+    jobs = [(s, choices[s.name].plant, choices[s.name].controller, out / s.name, settings, s.name in requested, ssp)
             for s in runs]
     try:
-        done = _run_all(jobs, args.jobs, progress=not args.no_progress)
+        done = _run_all(jobs, args.jobs, progress=not args.no_progress, figures=not args.no_figures)
     except KeyboardInterrupt:
         print("pipe-cosim run: interrupted; the time series recorded so far are in the scenario folders",
               file=sys.stderr)
@@ -277,8 +282,8 @@ def run_command(args) -> int:
         if ssp is not None:
             ssp.close()
     status = 0
-    _finish_all([(done[s.name], done.get(s.twin) if s.twin else None) for s in runs if s.name in done],
-                args.jobs, figures=not args.no_figures)
+    _finish_all([(done[s.name], done.get(s.twin) if s.twin else None) for s in runs
+                 if s.name in done and not done[s.name].finished], figures=not args.no_figures)
     for s in runs:
         result = done.get(s.name)
         if result is None:
@@ -294,7 +299,8 @@ def run_command(args) -> int:
         if skipped:
             print(f"pipe-cosim run: not run after the error: {', '.join(skipped)}", file=sys.stderr)
     rows = [{"name": r.scenario.name, "label": r.scenario.name + (" [stopped]" if r.error else ""), "description": r.scenario.description, "metrics": r.metrics,
-             "figures": r.figures, "error": r.error} for r in (done[s.name] for s in runs if s.name in done)]
+             "figures": r.figures, "error": r.error, "fmus": choices[r.scenario.name].label,
+             "fmu_notes": choices[r.scenario.name].notes} for r in (done[s.name] for s in runs if s.name in done)]
     out.mkdir(parents=True, exist_ok=True)
     report = write_report(out, rows, "pipe-cosim " + " ".join(getattr(args, "argv", []) or ["run"]))
     print(text_table(rows))
@@ -338,8 +344,11 @@ def _run_one(job, progress=False) -> RunResult:
     return result
 
 
-def _run_all(jobs, n_jobs: int, progress: bool) -> dict[str, RunResult]:
-    """Run the jobs in order (n_jobs = 1) or in n_jobs worker processes; stop starting new ones after an error."""
+def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[str, RunResult]:
+    """Run the jobs in order (n_jobs = 1) or in n_jobs worker processes; stop starting new ones after an error.
+
+    With workers, a run's metrics and figures (``finish``) are made in the same pool as soon as the run and its
+    twin are done, ahead of the runs still waiting, so figure writing overlaps the co-simulations."""
     done: dict[str, RunResult] = {}
     if n_jobs <= 1 or len(jobs) <= 1:
         for job in jobs:
@@ -351,21 +360,39 @@ def _run_all(jobs, n_jobs: int, progress: bool) -> dict[str, RunResult]:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+    waiting = list(jobs)
+    twins = {job[0].name: job[0].twin for job in jobs}
+    ready: list[str] = []  # runs whose finish can start (they and their twins are done)
+    queued: set[str] = set()
+    failed = False
     with ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        pending = {pool.submit(_run_one, job): job[0].name for job in jobs}
-        failed = False
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        running: dict = {}
+        while waiting or running or ready:
+            while len(running) < n_jobs and (ready or (waiting and not failed)):
+                if ready:
+                    name = ready.pop(0)
+                    twin = done.get(twins[name]) if twins[name] else None
+                    running[pool.submit(_finish_job, done[name], twin, figures)] = ("finish", name)
+                else:
+                    job = waiting.pop(0)
+                    running[pool.submit(_run_one, job)] = ("run", job[0].name)
+            if not running:
+                break
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in finished:
-                name = pending.pop(f)
-                if f.cancelled():
+                kind, name = running.pop(f)
+                if kind == "finish":
+                    done[name].metrics, done[name].figures = f.result()
+                    done[name].finished = True
                     continue
                 result = f.result()
                 done[name] = result
-                if result.error is not None and not failed:
-                    failed = True
-                    for g in pending:
-                        g.cancel()
+                failed = failed or result.error is not None
+                for other in [name] + [n for n, t in twins.items() if t == name]:
+                    twin = twins[other]
+                    if other in done and (not twin or twin in done) and other not in queued:
+                        queued.add(other)
+                        ready.append(other)
     return done
 
 
@@ -374,19 +401,11 @@ def _finish_job(result: RunResult, twin: RunResult | None, figures: bool):
     return result.metrics, result.figures
 
 
-def _finish_all(pairs, n_jobs: int, figures: bool) -> None:
-    """metrics.json and figures of every run, in n_jobs worker processes when figures are drawn."""
-    if n_jobs <= 1 or len(pairs) <= 1 or not figures:
-        for result, twin in pairs:
-            finish(result, twin, figures)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(_finish_job, result, twin, figures) for result, twin in pairs]
-        for (result, _), f in zip(pairs, futures):
-            result.metrics, result.figures = f.result()
+def _finish_all(pairs, figures: bool) -> None:
+    """metrics.json and figures of the runs not finished yet, in this process."""
+    for result, twin in pairs:
+        finish(result, twin, figures)
+        result.finished = True
 
 
 def system_scenario(ssp) -> Scenario:
@@ -434,5 +453,10 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--jobs", type=int, default=2, metavar="N",
                         help="scenarios run in N worker processes at a time (default 2; 1: in this process, "
                              "with a progress bar)")
+    parser.add_argument("--fmus", choices=CHOICES, default="native",
+                        help="the project's FMUs to run on: native (dist/native/, plain C, built when missing; the "
+                             "default) or python (dist/); a case the native set cannot run (not ported yet, a "
+                             "parameter compiled in at another value, no C compiler) runs on the Python FMUs, said "
+                             "on the terminal and in the report")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
