@@ -8,7 +8,9 @@
 All three are wired the same way and stepped by the same loop (a Gauss-Seidel macro step at 1 ms: get the
 plant's q, qd, set them in the controller, get v_a, set it in the plant, step both), in turns in one process
 (the order rotates every round), for the first seed case (omega = 1 rad/s, U = 0.5 m/s, seed-appendix).
-Prints the median time per macro step of each pair over the rounds and the ratios; target: native <= trivial.
+Prints the median time per macro step of each pair over the rounds and the medians of the per-round ratios;
+targets: native <= trivial, Python <= 3 x trivial (the default law: one 6x6 solve per step). The controllers'
+hub inputs (Omega, Omega_dot) are connected too, as in pipe-cosim run (the trivial pair has none).
 
     python benchmarks/bench_native_fmus.py [--rounds 5] [--steps 2000]
 """
@@ -104,8 +106,9 @@ def macro_step_cost(plant_fmu, controller_fmu, steps: int, parameters: dict) -> 
     """Seconds per macro step (the stepping loop alone) for a fresh pair."""
     plant = Slave(plant_fmu, "plant", parameters)
     ctrl = Slave(controller_fmu, "controller")
-    pvr = [plant.vr[n] for n in Q + QD]
-    cvr = [ctrl.vr[n] for n in Q + QD]
+    hub = [n for n in ("Omega", "Omega_dot") if n in ctrl.vr and n in plant.vr]  # the default law's hub inputs
+    pvr = [plant.vr[n] for n in Q + QD + hub]
+    cvr = [ctrl.vr[n] for n in Q + QD + hub]
     pva, cva = [plant.vr[n] for n in VA], [ctrl.vr[n] for n in VA]
     pf, cf = plant.fmu, ctrl.fmu
     h = 1e-3
@@ -140,21 +143,27 @@ def main() -> int:
         }
         names = list(pairs)
         costs = {n: [] for n in names}
+        ratios = {n: [] for n in names}  # per round: the pairs measured back to back under the same load
         print(f"load average before: {os.getloadavg()[0]:.2f}")
         for r in range(args.rounds):
             order = names[r % len(names):] + names[:r % len(names)]
             for n in order:
                 plant, ctrl, params = pairs[n]
                 costs[n].append(macro_step_cost(plant, ctrl, args.steps, params))
+            for n in names:
+                ratios[n].append(costs[n][-1] / costs["trivial pythonfmu pair"][-1])
             print(f"round {r + 1}: " + ", ".join(f"{n} {costs[n][-1] * 1e6:.1f} us" for n in names)
-                  + f"; native / trivial {costs['native pair'][-1] / costs['trivial pythonfmu pair'][-1]:.2f}")
+                  + f"; native / trivial {ratios['native pair'][-1]:.2f}, Python / trivial "
+                  f"{ratios['Python pair'][-1]:.2f}", flush=True)
         print(f"load average after: {os.getloadavg()[0]:.2f}")
         med = {n: statistics.median(c) for n, c in costs.items()}
-        print(f"\nmedian per macro step over {args.rounds} rounds of {args.steps} steps (1 ms, FMPy FMU2Slave):")
+        print(f"\nmedian per macro step over {args.rounds} rounds of {args.steps} steps (1 ms, FMPy FMU2Slave), and "
+              "the median of the per-round ratios:")
         for n in names:
-            print(f"  {n:24s} {med[n] * 1e6:8.1f} us   {med[n] / med['trivial pythonfmu pair']:6.2f} x trivial")
-        ratio = med["native pair"] / med["trivial pythonfmu pair"]
-        print(f"native / trivial = {ratio:.2f} (target <= 1): {'met' if ratio <= 1 else 'NOT met'}")
+            print(f"  {n:24s} {med[n] * 1e6:8.1f} us   {statistics.median(ratios[n]):6.2f} x trivial")
+        for n, target in (("native pair", 1.0), ("Python pair", 3.0)):
+            ratio = statistics.median(ratios[n])
+            print(f"{n} / trivial = {ratio:.2f} (target <= {target:g}): {'met' if ratio <= target else 'NOT met'}")
     return 0
 
 

@@ -104,7 +104,7 @@ class QuasiStaticModel:
         K = self.K[0] + Om * self.K[1] + (Om * Om) * self.K[2] + Omd * self.K[3]
         rhs = self._rhs
         rhs[:, 0] = self.P[0] + Om * self.P[1] + (Om * Om) * self.P[2] + Omd * self.P[3]
-        X = np.linalg.solve(K, rhs)
+        X = _solve(K, rhs)
         q_P, Q_v = X[:, 0], X[:, 1:]
         return q_P, Q_v, float(self.tip @ q_P), self.tip @ Q_v
 
@@ -117,6 +117,29 @@ def nominal_quasi_static(params, n_modes: int = 3, basis: str = "auto") -> Quasi
     from fmu_plant.model import PipeModel  # the nominal model only; fmu_controller imports no harness
 
     return QuasiStaticModel.from_model(PipeModel(params, n_modes, basis))
+
+
+try:  # the LAPACK gufunc that np.linalg.solve calls (the same dgesv, the same result) without its ~8 us wrapper
+    from numpy.linalg import _umath_linalg as _lapack
+
+    _gesv = _lapack.solve
+except (ImportError, AttributeError):  # another numpy layout: the public function
+    _gesv = None
+
+
+def _solve(K, rhs):
+    """np.linalg.solve(K, rhs) for float64 K (m x m) and rhs (m x k): its value; a singular K raises its error."""
+    if _gesv is not None:
+        with np.errstate(invalid="ignore"):
+            X = _gesv(K, rhs, signature="dd->d")
+        if np.isfinite(X).all():
+            return X
+    return np.linalg.solve(K, rhs)
+
+
+def _clip(x, lo, hi):
+    """np.clip(x, lo, hi) for float arrays, the same values (max then min, NaN kept) at a third of its call cost."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _switch(name, value):
@@ -198,9 +221,10 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
         if self.slew < math.inf and self.q_s_prev is not None:  # slew-rate limit of the quasi-static voltage
             step = self.slew * dt
             lo, hi = self.v_qs_prev - step, self.v_qs_prev + step
-            slewed = bool(np.any(v_qs < lo) or np.any(v_qs > hi))
-            v_qs = np.clip(v_qs, lo, hi)
-        q_s = q_P - Q_v @ np.clip(v_qs, -vm, vm)
+            slewed = bool((v_qs < lo).any() or (v_qs > hi).any())
+            v_qs = _clip(v_qs, lo, hi)
+        v_qs_sat = _clip(v_qs, -vm, vm)
+        q_s = q_P - Q_v @ v_qs_sat
         qd_s = (q_s - self.q_s_prev) / dt if (self.q_s_prev is not None and dt > 0.0) else np.zeros_like(q_s)
         dq, dqd = q - q_s, qd - qd_s
         sigma = dqd + self.Lambda * dq
@@ -213,13 +237,13 @@ class FeedforwardAdaptiveRobustLaw(ControlLaw):
         g = self.K_D * sigma
         if den > 0.0 and beta > 0.0:
             g = g + (beta * beta / den) * sigma  # - u0 (Eq. 25)
-        v_fb = np.clip(self.K_pinv @ g, -self.v_fb_max, self.v_fb_max)
+        v_fb = _clip(self.K_pinv @ g, -self.v_fb_max, self.v_fb_max)
         room = vm - np.abs(v_fb)
-        clipped = slewed or bool(np.any(np.abs(v_qs) > room))
-        v_applied = np.clip(v_qs, -room, room)
+        clipped = slewed or bool((np.abs(v_qs) > room).any())
+        v_applied = _clip(v_qs, -room, room)
         v = v_applied + v_fb
         y = float(self.model.tip @ q)
-        out = (v, sigma, ns, S, y, self.feedforward * y_P + self.xi, clipped, q_s, np.clip(v_qs, -vm, vm))
+        out = (v, sigma, ns, S, y, self.feedforward * y_P + self.xi, clipped, q_s, v_qs_sat)
         self._cache = (key, out)
         return out
 
