@@ -4,7 +4,10 @@ process; prints the wall times and their ratio (target: co-simulation / monolith
 whole default ``pipe-cosim run`` (all scenarios, figures and report) in a subprocess.
 
     python benchmarks/bench_cosim_overhead.py [--rounds 5] [--stop 20] [--case appendix-w1-u0.5-ar]
-                                               [--skip-default-run]
+                                               [--fmus python|native] [--skip-default-run]
+
+The monolithic side runs the controller FMU's own law (its Python slave class with the scenario's parameter
+values, e.g. the default law or law = seed), so both sides agree to round-off.
 
 Both sides record every 10 ms, as ``pipe-cosim run`` does. "total" includes loading and initialising the FMUs
 (co-simulation) or building the model (monolithic); "loop" is the stepping alone. The order within a round
@@ -25,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_controller.laws import AdaptiveRobustLaw, nominal_actuator_matrix
 from fmu_plant import PipeModel, PlantParameters
 from harness.cosim.fmi import FMUInstance
 from harness.cosim.master import MasterAlgorithm
 from harness.cosim.recorder import Recorder
 from harness.cosim.system import System
 from harness.packaging.build import build_fmus
+from harness.packaging.native_fmu import python_slave
 from harness.studies.monolithic import run_monolithic
 from harness.studies.scenarios import DRIVEN_INPUTS, load
 
@@ -59,8 +62,17 @@ def cosim(fmu_dir: Path, scenario, stop: float):
 def monolithic(scenario, stop: float):
     t0 = time.perf_counter()
     params = PlantParameters().replace(**scenario.parameters)
-    model = PipeModel(params, 3)
-    law = AdaptiveRobustLaw(nominal_actuator_matrix(PlantParameters(), 3), params.v_max)
+    slave = python_slave(scenario.controller, 3)  # the controller FMU's own law, from its own parameter values
+    settings = {**scenario.parameters, **scenario.controller_parameters}
+    ports = {port.name: port for port in slave.ports}
+    for name, value in settings.items():
+        if name in ports:
+            port = ports[name]
+            if isinstance(value, str) and port.enumeration is not None:  # an enumeration item by name
+                value = port.enumeration.items.index(value) + 1
+            slave._values[name] = slave.check_value(port, value)
+    model = PipeModel(params, 3, slave.basis)
+    law = slave.make_law()
     t1, c1 = time.perf_counter(), time.process_time()
     out = run_monolithic(None, law, stop_time=stop, step=scenario.step, output_interval=scenario.output_interval,
                          model=model)
@@ -73,13 +85,21 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--stop", type=float, default=20.0)
     ap.add_argument("--case", default="appendix-w1-u0.5-ar")
+    ap.add_argument("--fmus", choices=("python", "native"), default="python",
+                    help="co-simulate the Python FMUs (default) or the native ones (plain C; the native controller "
+                         "implements law = seed only: use --case appendix-w1-u0.5-seed)")
     ap.add_argument("--skip-default-run", action="store_true")
     args = ap.parse_args(argv)
 
     scenario = load()[args.case]
     with tempfile.TemporaryDirectory(prefix="bench-cosim-") as tmp:
         fmu_dir = Path(tmp) / "fmus"
-        build_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
+        if args.fmus == "native":
+            from harness.packaging.native_fmu import build_native_fmus
+
+            build_native_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
+        else:
+            build_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
         co, mono = [], []
         load0 = os.getloadavg()[0]
         for k in range(args.rounds):  # in turns, so drifts of the machine hit both alike
@@ -94,7 +114,7 @@ def main(argv=None) -> int:
         diff = np.abs(co[-1][2] - mono[-1][2]).max() / np.abs(mono[-1][2]).max()
         ct, ml = statistics.median(c[0] for c in co), statistics.median(m[0] for m in mono)
         cl, mll = statistics.median(c[1] for c in co), statistics.median(m[1] for m in mono)
-        print(f"case {args.case}: {args.stop:g} s at {scenario.step * 1e3:g} ms, {args.rounds} rounds (medians)")
+        print(f"case {args.case} on the {args.fmus} FMUs: {args.stop:g} s at {scenario.step * 1e3:g} ms, {args.rounds} rounds (medians)")
         print(f"  co-simulation  total {ct:.2f} s  loop {cl:.2f} s")
         print(f"  monolithic     total {ml:.2f} s  loop {mll:.2f} s")
         print(f"  ratio co-simulation / monolithic: total {ct / ml:.3f}, loop {cl / mll:.3f} "
@@ -105,6 +125,9 @@ def main(argv=None) -> int:
               f"CPU-time ratio of the loops {cpu:.3f}")
         print(f"  load average (1 min) before {load0:.2f}, after {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
         print(f"  max |tip_lateral difference| / peak: {diff:.2e} (same coupling: round-off)")
+        steps = args.stop / scenario.step
+        print(f"  per macro step: co-simulation {cl / steps * 1e6:.1f} us, monolithic {mll / steps * 1e6:.1f} us, "
+              f"overhead {(cl - mll) / steps * 1e6:.1f} us")
     if not args.skip_default_run:
         with tempfile.TemporaryDirectory(prefix="bench-run-") as tmp:
             cmd = [sys.executable, "-m", "harness", "run", "--no-progress", "--out", str(Path(tmp) / "results"),
