@@ -8,8 +8,11 @@ controller is its own scenario), the native FMU is used when
 - the model has a native implementation (``harness.packaging.native_fmu.MODEL_SOURCES``) that covers the
   scenario's settings (``NATIVE_ONLY``: values of an enumeration the native C does not implement yet), and
 - ``dist/native/<Model>.fmu`` exists or can be built (a C compiler; without one no native FMU exists), and
-- the native FMU accepts the scenario's parameters (a one-step probe: a native FMU refuses, with fmi2Error, a
-  parameter compiled in at another value, e.g. the layers-1m layout's piezo_x0).
+- its parameters compiled in (min = max = start in its model description: geometry, materials, the patch, the
+  controllers' nominal U) have the scenario's values; otherwise the variant with the scenario's values is built
+  once (``pipe-cosim build --native --set NAME=VALUE``) into dist/native/variants/<Model>-<hash>/, and
+- the native FMU accepts the scenario's parameters (an initialisation probe, milliseconds: a native FMU
+  refuses a value it does not take with fmi2Error).
 
 Otherwise that FMU falls back to the Python FMU, and the reason is kept (``Choice.notes``): printed on the
 terminal and written into the report, never silent. An explicit ``--plant``/``--controller`` path or a
@@ -17,6 +20,7 @@ scenario naming a .fmu is used as given.
 """
 from __future__ import annotations
 
+import hashlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,11 +42,12 @@ class Choice:
     plant: Path
     controller: Path
     notes: list[str] = field(default_factory=list)
+    native: tuple = ()  # the roles ("plant", "controller") on native FMUs
 
     @property
     def label(self) -> str:
-        kinds = {"native" if "native" in p.parent.name else "python" for p in (self.plant, self.controller)}
-        return " + ".join(sorted(kinds)) if len(kinds) > 1 else kinds.pop()
+        """native, python or "native + python" (an FMU given as a path counts as python here)."""
+        return {2: "native", 1: "native + python", 0: "python"}[len(set(self.native))]
 
 
 def _setting(scenario, settings, role: str, name: str):
@@ -72,7 +77,7 @@ class FMUChooser:
         if mode not in CHOICES:
             raise HarnessError(f"--fmus {mode!r} is not accepted; accepted: {', '.join(CHOICES)}")
         self.fmu_dir, self.mode, self._python = Path(fmu_dir), mode, fmu_path
-        self._native: dict[str, Path | str] = {}  # model -> path, or the reason there is none
+        self._native: dict = {}  # model or (model, compiled values) -> path, or the reason there is none
         self._python_paths: dict[str, Path] = {}
 
     def python(self, ref: str) -> Path:
@@ -103,6 +108,51 @@ class FMUChooser:
                 self._native[model] = f"no native {model} ({exc})"
         return self._native[model]
 
+    def variant(self, model: str, compiled: dict) -> Path | str:
+        """dist/native/variants/<Model>-<hash>/<Model>.fmu, the native FMU built with ``compiled`` (as
+        ``pipe-cosim build --native --set NAME=VALUE ...``), built when missing; or the reason it cannot be."""
+        key = (model, tuple(sorted(compiled.items())))
+        if key in self._native:
+            return self._native[key]
+        digest = hashlib.sha1(repr(key).encode()).hexdigest()[:10]
+        path = self.fmu_dir / "native" / "variants" / f"{model}-{digest}" / f"{model}.fmu"
+        if not path.is_file():
+            from harness.packaging.metadata import BuildError
+            from harness.packaging.native_fmu import build_native_fmus
+
+            sets = " ".join(f"--set {k}={v:g}" for k, v in sorted(compiled.items()))
+            print(f"pipe-cosim run: building the native variant {path} ({sets}) ...", file=sys.stderr)
+            try:
+                build_native_fmus(path.parent, 3, [model], settings=dict(compiled))
+            except BuildError as exc:
+                self._native[key] = f"no native {model} variant with {sets} ({exc})"
+                return self._native[key]
+        self._native[key] = path
+        return path
+
+    @staticmethod
+    def _compiled_in(scenario, role: str, path: Path, settings) -> dict:
+        """{name: value} of the run's Real settings for this FMU that its native build compiled in at another
+        value (declared by min = max = start in its model description)."""
+        from harness.cosim.fmi3 import open_fmu
+        from harness.cosim.system import System
+
+        inst = open_fmu(path, role)
+        try:
+            values = System([inst], connections=[]).resolve_settings(list(scenario.settings()) + list(settings),
+                                                                     strict=False)[role]
+            described = {v.name: v for v in inst.md.modelVariables}
+        finally:
+            inst.close()
+        out = {}
+        for name, value in values.items():
+            var = described.get(name)
+            if var is None or var.type != "Real" or var.min is None or var.max is None:
+                continue
+            if float(var.min) == float(var.max) == float(var.start) and float(value) != float(var.start):
+                out[name] = float(value)
+        return out
+
     def choose(self, scenario, settings=()) -> Choice:
         refs = {"plant": scenario.plant, "controller": scenario.controller}
         paths = {role: self.python(ref) for role, ref in refs.items()}
@@ -115,6 +165,11 @@ class FMUChooser:
                 continue  # a given FMU file is used as given
             found = self.native(ref)
             reason = found if isinstance(found, str) else _unsupported(ref, role, scenario, settings)
+            if not reason:
+                compiled = self._compiled_in(scenario, role, found, settings)
+                if compiled:  # values compiled into the native FMU at other values: a variant built for them
+                    found = self.variant(ref, compiled)
+                    reason = found if isinstance(found, str) else None
             if reason:
                 notes.append(f"{role} {ref}: Python FMU ({reason})")
             else:
@@ -125,7 +180,7 @@ class FMUChooser:
                 notes.append(f"{role} {refs[role]}: Python FMU (the native FMU refused: {reason})")
                 del native[role]
         paths.update(native)
-        return Choice(paths["plant"], paths["controller"], notes)
+        return Choice(paths["plant"], paths["controller"], notes, tuple(native))
 
     @staticmethod
     def _probe(scenario, role: str, path: Path, settings) -> str | None:

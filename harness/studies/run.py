@@ -299,7 +299,7 @@ def run_command(args) -> int:
         if skipped:
             print(f"pipe-cosim run: not run after the error: {', '.join(skipped)}", file=sys.stderr)
     rows = [{"name": r.scenario.name, "label": r.scenario.name + (" [stopped]" if r.error else ""), "description": r.scenario.description, "metrics": r.metrics,
-             "figures": r.figures, "error": r.error, "fmus": choices[r.scenario.name].label,
+             "figures": r.figures, "error": r.error, "fmus": choices[r.scenario.name].label if ssp is None else "",
              "fmu_notes": choices[r.scenario.name].notes} for r in (done[s.name] for s in runs if s.name in done)]
     out.mkdir(parents=True, exist_ok=True)
     report = write_report(out, rows, "pipe-cosim " + " ".join(getattr(args, "argv", []) or ["run"]))
