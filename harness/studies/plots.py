@@ -7,6 +7,7 @@ import textwrap
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -21,10 +22,59 @@ def _indexed(series, prefix):
     return [k for _, k in found]
 
 
+#: Figure width in pixels (6.4 in at 90 dpi): a series longer than ENVELOPE_FACTOR points per pixel column is
+#: drawn as its min/max envelope per column (the same pixels: no peak is lost), so long runs draw fast.
+WIDTH_PX = int(6.4 * 90)
+ENVELOPE_FACTOR = 4
+
+
+def envelope(t, y, columns: int = WIDTH_PX):
+    """(t, y) reduced to the minimum and the maximum of each of ``columns`` equal slices, in time order; the
+    series itself when it has at most ENVELOPE_FACTOR * columns points."""
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    n = len(t)
+    if n <= ENVELOPE_FACTOR * columns:
+        return t, y
+    edges = np.linspace(0, n, columns + 1).astype(int)
+    keep = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        seg = y[a:b]
+        keep += [a, b - 1]
+        if not np.isnan(seg).all():  # NaN (a stopped run's gap) stays a gap: its first and last points are kept
+            keep += [a + int(np.nanargmin(seg)), a + int(np.nanargmax(seg))]
+    keep = np.array(sorted(set(keep)))
+    return t[keep], y[keep]
+
+
+def _plot(ax, t, y, **style):
+    return ax.plot(*envelope(t, y), **style)
+
+
 def _curves(ax, series, twin, column, scale, label, twin_label):
-    ax.plot(series["time"], series[column] * scale, label=label, **_STYLE["controlled"])
+    _plot(ax, series["time"], series[column] * scale, label=label, **_STYLE["controlled"])
     if twin is not None and column in twin:
-        ax.plot(twin["time"], twin[column] * scale, label=twin_label, **_STYLE["uncontrolled"])
+        _plot(ax, twin["time"], twin[column] * scale, label=twin_label, **_STYLE["uncontrolled"])
+
+
+def _tick_chars(ax) -> int:
+    """The longest y tick label of ``ax`` in characters (from its locator and formatter: nothing drawn)."""
+    lo, hi = ax.get_ylim()
+    locs = [x for x in ax.yaxis.get_major_locator()() if lo <= x <= hi]
+    labels = ax.yaxis.get_major_formatter().format_ticks(locs) if locs else []
+    return max((len(label) for label in labels), default=1)
+
+
+def _layout(fig, title_lines: int, axes_title_lines: int = 0) -> None:
+    """Fixed margins in inches sized from the title lines and the longest tick label: the room tight_layout
+    would give these figures, at a fraction of its cost (it draws every figure once more to measure it)."""
+    w, h = fig.get_size_inches()
+    chars = max(_tick_chars(ax) for ax in fig.axes)
+    left = 0.42 + 0.075 * chars
+    top = 0.12 + 0.15 * title_lines + 0.17 * axes_title_lines
+    n = len(fig.axes)
+    gap = 0.22  # in between stacked axes (room for an offset text such as 1e-6)
+    fig.subplots_adjust(left=left / w, right=1 - 0.12 / w, bottom=0.48 / h, top=1 - top / h,
+                        hspace=gap * n / max(h - 0.48 - top - gap * (n - 1), 0.5) if n > 1 else 0.2)
 
 
 def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = None, v_max: float | None = None,
@@ -33,9 +83,10 @@ def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = N
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
 
-    def save(fig, name):
-        fig.suptitle("\n".join(textwrap.wrap(title, 90)), fontsize=8)  # a short title, wrapped, never cut
-        fig.tight_layout()
+    def save(fig, name, axes_title_lines=0):
+        lines = textwrap.wrap(title, 90)
+        fig.suptitle("\n".join(lines), fontsize=8)  # a short title, wrapped, never cut
+        _layout(fig, len(lines), axes_title_lines)
         path = out_dir / name
         fig.savefig(path, dpi=90)
         plt.close(fig)
@@ -62,17 +113,17 @@ def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = N
                              "deflection)", fontsize=8)
         axes[0, 0].legend(fontsize=8)
         axes[-1, 0].set_xlabel("time (s)")
-        save(fig, name)
+        save(fig, name, axes_title_lines=2)
     cols = _indexed(series, "v_a")
     fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
     for k, col in enumerate(cols):
-        axes[0].plot(series["time"], series[col], lw=1.0, color=f"C{k}", label=col)
+        _plot(axes[0], series["time"], series[col], lw=1.0, color=f"C{k}", label=col)
     if v_max:
         for s in (1, -1):
             axes[0].axhline(s * v_max, color="k", lw=0.6, ls=":")
     axes[0].set_ylabel("actuator voltage (V)")
     for k, col in enumerate(_indexed(series, "v_s")):
-        axes[1].plot(series["time"], series[col], lw=1.0, color=f"C{k}", label=col)
+        _plot(axes[1], series["time"], series[col], lw=1.0, color=f"C{k}", label=col)
     axes[1].set_ylabel("sensor voltage (V)")
     axes[1].set_xlabel("time (s)")
     for ax in axes:

@@ -39,6 +39,7 @@ class RunResult:
     metrics: dict = field(default_factory=dict)
     figures: list = field(default_factory=list)
     finished: bool = False  # metrics (and figures) done
+    finish_time: float = 0.0  # s wall of the metrics and figures
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -302,9 +303,19 @@ def run_command(args) -> int:
              "figures": r.figures, "error": r.error, "fmus": choices[r.scenario.name].label if ssp is None else "",
              "fmu_notes": choices[r.scenario.name].notes} for r in (done[s.name] for s in runs if s.name in done)]
     out.mkdir(parents=True, exist_ok=True)
+    t_report = time.perf_counter()
     report = write_report(out, rows, "pipe-cosim " + " ".join(getattr(args, "argv", []) or ["run"]))
+    t_report = time.perf_counter() - t_report
     print(text_table(rows))
-    print(f"\nreport: {report}  ({len(done)} run(s), {time.perf_counter() - wall0:.1f} s wall)")
+    kinds = {}
+    for s in runs:
+        if s.name in done and ssp is None:
+            kinds[choices[s.name].label] = kinds.get(choices[s.name].label, 0) + 1
+    on = ", ".join(f"{n} on {k} FMUs" for k, n in kinds.items())
+    print(f"\nreport: {report}  ({len(done)} run(s){': ' + on if on else ''}; {time.perf_counter() - wall0:.1f} s "
+          f"wall: co-simulation {sum(r.wall_time for r in done.values()):.1f} s and metrics/figures "
+          f"{sum(r.finish_time for r in done.values()):.1f} s summed over {args.jobs} worker(s), report "
+          f"{t_report:.1f} s)")
     return status
 
 
@@ -382,7 +393,7 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[st
             for f in finished:
                 kind, name = running.pop(f)
                 if kind == "finish":
-                    done[name].metrics, done[name].figures = f.result()
+                    done[name].metrics, done[name].figures, done[name].finish_time = f.result()
                     done[name].finished = True
                     continue
                 result = f.result()
@@ -397,15 +408,17 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[st
 
 
 def _finish_job(result: RunResult, twin: RunResult | None, figures: bool):
+    t0 = time.perf_counter()
     finish(result, twin, figures)
-    return result.metrics, result.figures
+    return result.metrics, result.figures, time.perf_counter() - t0
 
 
 def _finish_all(pairs, figures: bool) -> None:
     """metrics.json and figures of the runs not finished yet, in this process."""
     for result, twin in pairs:
+        t0 = time.perf_counter()
         finish(result, twin, figures)
-        result.finished = True
+        result.finished, result.finish_time = True, time.perf_counter() - t0
 
 
 def system_scenario(ssp) -> Scenario:
