@@ -27,21 +27,19 @@ def test_python_mode_uses_the_python_fmus_and_says_nothing(fmu_dir):
     assert choice.label == "python" and choice.notes == []
 
 
-def test_native_by_default_and_each_python_fmu_named_with_its_reason(chooser, fmu_dir):
+def test_native_by_default(chooser, fmu_dir):
     pd = chooser.choose(SCENARIOS["appendix-w1-u0.5-pd"])
     assert pd.label == "native" and pd.notes == []
     assert pd.plant == Path(fmu_dir) / "native" / "RotatingPipe.fmu"
-    ar = chooser.choose(SCENARIOS["appendix-w1-u0.5-ar"])  # the default law is not native yet
-    assert ar.label == "native + python" and ar.controller == Path(fmu_dir) / "AdaptiveRobustController.fmu"
-    assert len(ar.notes) == 1 and "law = feedforward" in ar.notes[0] and ar.notes[0].startswith("controller")
-    sensor = chooser.choose(SCENARIOS["appendix-w1-u0.5-sensor"])
-    assert "SensorController has no native implementation" in sensor.notes[0]
+    for name in ("appendix-w1-u0.5-ar", "appendix-w1-u0.5-sensor", "full-w2-u1-ar"):  # default law, observer
+        choice = chooser.choose(SCENARIOS[name])
+        assert choice.label == "native" and choice.notes == [], name
 
 
 def test_values_compiled_in_at_other_values_get_a_native_variant(chooser, fmu_dir):
     choice = chooser.choose(SCENARIOS["layers-1m-w1-u0.5-passive"])  # piezo_x0 = 0, piezo_length = 1 m
     assert choice.label == "native" and choice.notes == []
-    assert choice.plant.parent.parent == Path(fmu_dir) / "native" / "variants"
+    assert choice.plant != Path(fmu_dir) / "native" / "RotatingPipe.fmu" and "native" in choice.plant.parts
     again = chooser.choose(SCENARIOS["layers-1m-w2-u1-passive"])  # same layout: the same variant
     assert again.plant == choice.plant
 
@@ -60,6 +58,12 @@ def test_without_a_c_compiler_the_python_fmus_run_and_the_report_says_why(fmu_di
     lines = "\n".join(fmu_lines([{"name": "appendix-w1-u0.5-pd", "fmus": choice.label,
                                   "fmu_notes": choice.notes}]))
     assert "on the Python FMUs (dist/): appendix-w1-u0.5-pd" in lines and "no C compiler" in lines
+
+
+def test_a_refused_parameter_falls_back_with_the_fmus_message(chooser):
+    bad = SCENARIOS["appendix-w1-u0.5-pd"]
+    choice = chooser.choose(bad, [("plant.max_internal_step", "-1")])
+    assert "plant RotatingPipe: Python FMU (the native FMU refused" in choice.notes[0]
 
 
 def test_bad_mode_is_refused(fmu_dir):

@@ -5,12 +5,12 @@ The native FMUs agree with the Python FMUs to ~1e-14 of the peak (docs/interop.m
 them, so ``pipe-cosim run`` uses them when it can. Per scenario and per FMU (plant, controller; the twin's
 controller is its own scenario), the native FMU is used when
 
-- the model has a native implementation (``harness.packaging.native_fmu.MODEL_SOURCES``) that covers the
-  scenario's settings (``NATIVE_ONLY``: values of an enumeration the native C does not implement yet), and
+- the model has a native implementation (``harness.packaging.native_fmu.MODEL_SOURCES``), and
 - ``dist/native/<Model>.fmu`` exists or can be built (a C compiler; without one no native FMU exists), and
-- its parameters compiled in (min = max = start in its model description: geometry, materials, the patch, the
-  controllers' nominal U) have the scenario's values; otherwise the variant with the scenario's values is built
-  once (``pipe-cosim build --native --set NAME=VALUE``) into dist/native/variants/<Model>-<hash>/, and
+- its parameters compiled in (geometry, materials, the patch: ``harness.packaging.variants.compiled_in``) have
+  the scenario's values, or a variant below dist/native/ has them (``pipe-cosim build`` writes
+  dist/native/layers-1m/; ``variants.pick_variant``); otherwise the variant is built once
+  (``pipe-cosim build --native --set NAME=VALUE``) into dist/native/variants/<Model>-<hash>/, and
 - the native FMU accepts the scenario's parameters (an initialisation probe, milliseconds: a native FMU
   refuses a value it does not take with fmi2Error).
 
@@ -25,16 +25,10 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.errors import HarnessError
+from harness.errors import HarnessError, ScenarioError
+from harness.packaging.variants import mismatches, pick_variant
 
 CHOICES = ("native", "python")
-
-#: Enumeration values a native FMU does not implement yet: {model: {parameter: (accepted values...)}}. The
-#: native AdaptiveRobustController is the port of the seed's law only (law = seed); the default law
-#: (feedforward) runs on the Python FMU until the native port lands (remove the entry then).
-NATIVE_ONLY = {"AdaptiveRobustController": {"law": ("seed", 2, "2")}}
-_DEFAULT_VALUES = {("AdaptiveRobustController", "law"): "feedforward"}
-
 
 @dataclass
 class Choice:
@@ -50,24 +44,33 @@ class Choice:
         return {2: "native", 1: "native + python", 0: "python"}[len(set(self.native))]
 
 
-def _setting(scenario, settings, role: str, name: str):
-    """The value the run gives parameter ``name`` of instance ``role`` (last one wins), or None."""
-    value = None
-    for key, v in list(scenario.settings()) + list(settings):
-        if key in (name, f"{role}.{name}"):
-            value = v
-    return value
+def _parameters(scenario, settings, role: str) -> dict:
+    """{name: value} the run gives instance ``role``: the scenario's parameters, its own ones and --set."""
+    out = {**scenario.parameters, **(scenario.plant_parameters if role == "plant" else scenario.controller_parameters)}
+    for key, value in settings:
+        head, _, rest = key.partition(".")
+        if not rest:
+            out[key] = value
+        elif head == role:
+            out[rest] = value
+    return out
 
 
-def _unsupported(model: str, role: str, scenario, settings) -> str | None:
-    for name, accepted in NATIVE_ONLY.get(model, {}).items():
-        value = _setting(scenario, settings, role, name)
-        if value is None:
-            value = _DEFAULT_VALUES.get((model, name))
-        if value not in accepted:
-            return (f"{model}: {name} = {value} is not implemented by the native FMU yet (native: "
-                    f"{name} = {accepted[0]} only)")
-    return None
+def _stale(model: str, path: Path) -> bool:
+    """True if a native FMU is older than the sources it is built from: its C files and headers, and the Python
+    packages whose data it compiles in (the kernel tensors, the nominal actuator matrix)."""
+    from harness.packaging.build import MODELS, default_source_root
+    from harness.packaging.native_fmu import _headers, model_sources
+
+    try:
+        root = default_source_root()
+    except Exception:  # an installed copy without its sources: nothing to compare with
+        return False
+    files = model_sources(model, root) + _headers(root)
+    files += [f for pkg in MODELS[model].packages for f in (root / pkg).rglob("*")
+              if f.suffix in (".py", ".json") and "__pycache__" not in f.parts]
+    newest = max((f.stat().st_mtime for f in files if f.is_file()), default=0.0)
+    return newest > path.stat().st_mtime
 
 
 class FMUChooser:
@@ -94,13 +97,13 @@ class FMUChooser:
         path = self.fmu_dir / "native" / f"{model}.fmu"
         if model not in MODEL_SOURCES:
             self._native[model] = f"{model} has no native implementation yet"
-        elif path.is_file():
+        elif path.is_file() and not _stale(model, path):
             self._native[model] = path
         else:
             from harness.packaging.metadata import BuildError
             from harness.packaging.native_fmu import build_native_fmus
 
-            print(f"pipe-cosim run: building {path} ...", file=sys.stderr)
+            print(f"pipe-cosim run: {'rebuilding' if path.is_file() else 'building'} {path} ...", file=sys.stderr)
             try:
                 build_native_fmus(path.parent, 3, [model])
                 self._native[model] = path
@@ -130,29 +133,6 @@ class FMUChooser:
         self._native[key] = path
         return path
 
-    @staticmethod
-    def _compiled_in(scenario, role: str, path: Path, settings) -> dict:
-        """{name: value} of the run's Real settings for this FMU that its native build compiled in at another
-        value (declared by min = max = start in its model description)."""
-        from harness.cosim.fmi3 import open_fmu
-        from harness.cosim.system import System
-
-        inst = open_fmu(path, role)
-        try:
-            values = System([inst], connections=[]).resolve_settings(list(scenario.settings()) + list(settings),
-                                                                     strict=False)[role]
-            described = {v.name: v for v in inst.md.modelVariables}
-        finally:
-            inst.close()
-        out = {}
-        for name, value in values.items():
-            var = described.get(name)
-            if var is None or var.type != "Real" or var.min is None or var.max is None:
-                continue
-            if float(var.min) == float(var.max) == float(var.start) and float(value) != float(var.start):
-                out[name] = float(value)
-        return out
-
     def choose(self, scenario, settings=()) -> Choice:
         refs = {"plant": scenario.plant, "controller": scenario.controller}
         paths = {role: self.python(ref) for role, ref in refs.items()}
@@ -161,15 +141,20 @@ class FMUChooser:
         notes = []
         native = {}
         for role, ref in refs.items():
-            if ref.endswith(".fmu"):
-                continue  # a given FMU file is used as given
+            if ref.endswith(".fmu"):  # a given FMU file: a native one's variant with the run's values, if any
+                paths[role] = pick_variant(paths[role], _parameters(scenario, settings, role))
+                continue
             found = self.native(ref)
-            reason = found if isinstance(found, str) else _unsupported(ref, role, scenario, settings)
+            reason = found if isinstance(found, str) else None
             if not reason:
-                compiled = self._compiled_in(scenario, role, found, settings)
-                if compiled:  # values compiled into the native FMU at other values: a variant built for them
-                    found = self.variant(ref, compiled)
-                    reason = found if isinstance(found, str) else None
+                wanted = _parameters(scenario, settings, role)
+                wrong = mismatches(found, wanted)
+                if wrong:  # values compiled in at other values: a variant (pipe-cosim build's or built here)
+                    try:
+                        found = pick_variant(found, wanted)
+                    except ScenarioError:
+                        found = self.variant(ref, {k: float(v) for k, v, _ in wrong})
+                        reason = found if isinstance(found, str) else None
             if reason:
                 notes.append(f"{role} {ref}: Python FMU ({reason})")
             else:
