@@ -104,7 +104,8 @@ def test_run_system_gives_the_results_of_the_equivalent_scenario(capsys, ssp_fil
     code, out, err = run(capsys, "--system", str(ssp_file), "--stop", "0.2", "--out", str(tmp_path / "ssp"))
     assert code == 0, err
     assert "PipeControlSystem" in out and "PipeControlSystem" in (tmp_path / "ssp" / "report.md").read_text()
-    code, _, err = run(capsys, CASE, "--stop", "0.2", "--out", str(tmp_path / "case"), "--fmu-dir", str(fmu_dir))
+    code, _, err = run(capsys, CASE, "--stop", "0.2", "--out", str(tmp_path / "case"), "--fmu-dir", str(fmu_dir),
+                       "--fmus", "python")  # the SSP holds the Python FMUs
     assert code == 0, err
     a = (tmp_path / "ssp" / "PipeControlSystem" / "timeseries.csv").read_text()
     b = (tmp_path / "case" / CASE / "timeseries.csv").read_text()
