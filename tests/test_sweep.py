@@ -33,8 +33,8 @@ def cluster():
 def single_run(capsys, tmp_path, fmu_dir, sets, scenario=CASE, extra=()):
     """The metrics.json of `pipe-cosim run` for one point."""
     out = tmp_path / "single"
-    args = ["run", scenario, "--stop", STOP, "--jobs", "1", "--no-progress", "--no-figures", "--out", str(out),
-            "--fmu-dir", fmu_dir, *extra]
+    args = ["run", scenario, "--fmus", "python", "--stop", STOP, "--jobs", "1", "--no-progress", "--no-figures",
+            "--out", str(out), "--fmu-dir", fmu_dir, *extra]  # the sweep runs the Python FMUs of the folder
     for s in sets:
         args += ["--set", s]
     code = main(args)

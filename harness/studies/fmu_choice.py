@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.errors import HarnessError, ScenarioError
-from harness.packaging.variants import mismatches, pick_variant
+from harness.packaging.variants import compiled_in, mismatches, pick_variant
 
 CHOICES = ("native", "python")
 
@@ -143,6 +143,9 @@ class FMUChooser:
         for role, ref in refs.items():
             if ref.endswith(".fmu"):  # a given FMU file: a native one's variant with the run's values, if any
                 paths[role] = pick_variant(paths[role], _parameters(scenario, settings, role))
+                continue
+            if compiled_in(paths[role]):  # the FMU folder holds native FMUs already (e.g. --fmu-dir dist/native)
+                native[role] = pick_variant(paths[role], _parameters(scenario, settings, role))
                 continue
             found = self.native(ref)
             reason = found if isinstance(found, str) else None
