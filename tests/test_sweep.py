@@ -128,6 +128,25 @@ def test_monte_carlo_draws_are_reproducible_and_bounded(fmu_dir, tmp_path):
     assert all(k.startswith("plant.") for p in a.points for k, _ in p.settings)
 
 
+def test_a_factor_range_is_drawn_log_uniformly_and_leaves_the_other_draws_alone(fmu_dir, tmp_path):
+    """``NAME=xA..B``: x0 * exp(uniform on [log A, log B]); the other parameters' draws do not change."""
+    import numpy as np
+
+    def plan(*extra):
+        args = build_parser().parse_args(["sweep", "--samples", "400", "--uncertain", "EI=10%", "--set",
+                                          "damping_beta=1e-4", "--fmu-dir", fmu_dir, "--out", str(tmp_path), *extra])
+        return plan_sweep(args)
+
+    a, b = plan(), plan("--uncertain", "damping_beta=x0.5..2")
+    assert [dict(p.values)["EI"] for p in a.points] == [dict(p.values)["EI"] for p in b.points]
+    r = np.log2(np.array([dict(p.values)["damping_beta"] for p in b.points]) / 1e-4)
+    assert r.min() >= -1 and r.max() <= 1  # within the factors 0.5 .. 2
+    assert abs(np.mean(r < 0) - 0.5) < 0.08 and abs(np.mean(np.abs(r) < 0.5) - 0.5) < 0.08  # uniform in log
+    u = next(u for u in b.uncertain if u.name == "damping_beta")
+    assert u.manifest() == {"nominal": 1e-4, "distribution": "log-uniform", "low_factor": 0.5, "high_factor": 2.0}
+    assert u.spec == "x0.5..2" and u.percent is None
+
+
 def test_failing_point_is_recorded_and_the_sweep_goes_on(capsys, fmu_dir, tmp_path, cluster):
     out = tmp_path / "fail"
     # U = 40 m/s drives the plant past its deflection limit (as in test_harness_cli); U = 0.5 runs
@@ -210,6 +229,10 @@ def test_a_worker_killed_mid_sweep_costs_only_time(fmu_dir, tmp_path):
     (["--samples", "3", "--uncertain", "no_such=5%"], ("no parameter 'no_such' in FMU 'plant'",)),
     (["--samples", "3", "--uncertain", "damping_beta=5%"], ("nominal value of plant.damping_beta is 0",)),
     (["--samples", "3", "--uncertain", "r_in=30%"], ("r_in", "r_out")),
+    (["--samples", "3", "--uncertain", "EI=x2..0.5"], ("A = 2, B = 0.5", "0 < A < B")),
+    (["--samples", "3", "--uncertain", "EI=x0.5"], ("NAME=xA..B",)),
+    (["--samples", "3", "--uncertain", "damping_beta=x0.5..2"], ("nominal value of plant.damping_beta is 0",)),
+    (["--samples", "3", "--uncertain", "EI=x0..2"], ("0 < A < B",)),
     (["--uncertain", "EI=5%"], ("--samples N",)),
     (["--samples", "3"], ("--uncertain",)),
     (["--samples", "0", "--uncertain", "EI=5%"], ("--samples 0",)),

@@ -96,9 +96,10 @@ def add_sweep_arguments(parser) -> None:
                              "to every FMU that has it, plant.NAME/controller.NAME to one); repeatable, points "
                              "are the product of the axes")
     parser.add_argument("--samples", type=int, default=None, metavar="N", help="Monte Carlo samples (per grid point)")
-    parser.add_argument("--uncertain", action="append", metavar="NAME=P%",
-                        help="perturb the plant's parameter NAME uniformly within +-P %% of its nominal value "
-                             "(the controller keeps its nominal model); repeatable")
+    parser.add_argument("--uncertain", action="append", metavar="NAME=P%|NAME=xA..B",
+                        help="perturb the plant's parameter NAME uniformly within +-P %% of its nominal value, or "
+                             "log-uniformly by a factor from A to B (e.g. damping_beta=x0.5..2); the controller "
+                             "keeps its nominal model; repeatable")
     parser.add_argument("--seed", type=int, default=1, metavar="S", help="seed of the Monte Carlo draws (default 1)")
     parser.add_argument("--scenario", default=None, metavar="NAME",
                         help="base scenario (default: the first seed case, appendix-w1-u0.5-ar); see run --list")

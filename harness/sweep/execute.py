@@ -141,7 +141,7 @@ def write_manifest(plan: SweepPlan, out: Path, argv: list[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     doc = {"base_key": plan.base_key, "command": "pipe-cosim " + " ".join(argv), "columns": plan.columns,
            "grid": {a.name: list(a.values) for a in plan.axes},
-           "uncertain": {u.name: {"percent": u.percent, "nominal": u.nominal, "distribution": "uniform"}
+           "uncertain": {u.name: u.manifest()
                          for u in plan.uncertain},
            "samples": plan.samples, "seed": plan.seed, **plan.description}
     path.write_text(json.dumps(doc, indent=2, default=str) + "\n")

@@ -45,11 +45,32 @@ class Axis:
 
 @dataclass(frozen=True)
 class Uncertain:
-    """A plant parameter perturbed uniformly by +-percent % around its nominal value."""
+    """A plant parameter drawn around its nominal value x0: ``uniform`` on [x0 (1 - p), x0 (1 + p)] (``NAME=P%``,
+    p = P / 100) or ``log-uniform`` on [x0 a, x0 b] (``NAME=xA..B``: log(x / x0) uniform on [log a, log b], so a
+    factor range such as x0.5..2 is symmetric on a log scale: a factor below 1 as likely as its inverse)."""
 
     name: str  # plant variable name (column name)
-    percent: float
+    low: float  # factor of the nominal value at the low end of the range
+    high: float  # ... and at the high end
+    distribution: str = "uniform"  # or "log-uniform"
     nominal: float = math.nan
+
+    @property
+    def percent(self) -> float | None:
+        """P of ``NAME=P%``; None for a factor range."""
+        return 100.0 * (self.high - 1.0) if self.distribution == "uniform" else None
+
+    @property
+    def spec(self) -> str:
+        """The range as given on the command line (``P%`` or ``xA..B``)."""
+        return f"{self.percent:g}%" if self.distribution == "uniform" else f"x{self.low:g}..{self.high:g}"
+
+    def manifest(self) -> dict:
+        out = {"nominal": self.nominal, "distribution": self.distribution, "low_factor": self.low,
+               "high_factor": self.high}
+        if self.distribution == "uniform":
+            out["percent"] = self.percent
+        return out
 
 
 def _number(text: str, what: str, spec: str) -> float:
@@ -79,28 +100,45 @@ def parse_grid(text: str) -> Axis:
 
 
 def parse_uncertain(text: str) -> Uncertain:
-    """``NAME=P%`` (or ``plant.NAME=P%``) with 0 < P < 100."""
+    """``NAME=P%`` (uniform, 0 < P < 100) or ``NAME=xA..B`` (log-uniform factor, 0 < A < B); ``plant.NAME`` too."""
     spec = f"--uncertain {text!r}"
-    name, sep, pct = text.partition("=")
-    name, pct = name.strip(), pct.strip()
-    if not sep or not name or not pct.endswith("%"):
-        raise SweepError(f"{spec} is not accepted; accepted: NAME=P% (a plant parameter, e.g. EI=5%)")
+    accepted = "NAME=P% (uniform, e.g. EI=5%) or NAME=xA..B (log-uniform factor, e.g. damping_beta=x0.5..2)"
+    name, sep, rng = text.partition("=")
+    name, rng = name.strip(), rng.strip()
+    if not sep or not name or not (rng.endswith("%") or rng.startswith("x")):
+        raise SweepError(f"{spec} is not accepted; accepted: {accepted} of a plant parameter")
     head, dot, rest = name.partition(".")
     if dot:
         if head != "plant" or not rest:
             raise SweepError(f"{spec}: only the plant's parameters are perturbed (the controller keeps its "
-                             f"nominal model); accepted: NAME=P% or plant.NAME=P%")
+                             f"nominal model); accepted: {accepted}, NAME or plant.NAME")
         name = rest
-    p = _number(pct[:-1].strip(), "P", spec)
-    if not 0 < p < 100:
-        raise SweepError(f"{spec}: P = {p:g} is not accepted; accepted: 0 < P < 100 (percent of the nominal value)")
-    return Uncertain(name, p)
+    if rng.endswith("%"):
+        p = _number(rng[:-1].strip(), "P", spec)
+        if not 0 < p < 100:
+            raise SweepError(f"{spec}: P = {p:g} is not accepted; accepted: 0 < P < 100 (percent of the nominal "
+                             "value)")
+        return Uncertain(name, 1.0 - p / 100.0, 1.0 + p / 100.0, "uniform")
+    a, dots, b = rng[1:].partition("..")
+    if not dots:
+        raise SweepError(f"{spec} is not accepted; accepted: {accepted}")
+    a, b = _number(a.strip(), "A", spec), _number(b.strip(), "B", spec)
+    if not 0 < a < b:
+        raise SweepError(f"{spec}: factors A = {a:g}, B = {b:g} are not accepted; accepted: 0 < A < B (factors of "
+                         "the nominal value)")
+    return Uncertain(name, a, b, "log-uniform")
 
 
 def draw(seed: int, sample: int, u: Uncertain) -> float:
-    """Sample ``sample``'s value of ``u``: uniform on [x0 (1 - p), x0 (1 + p)], reproducible from the seed."""
+    """Sample ``sample``'s value of ``u``, reproducible from the seed, the sample index and the name: uniform on
+    [x0 low, x0 high], or x0 exp(uniform on [log low, log high]) (log-uniform). Both use one uniform number r in
+    [-1, 1) of the same generator, so a parameter's draws do not depend on the other parameters."""
     rng = np.random.default_rng([seed, sample, zlib.crc32(u.name.encode())])
-    return float(u.nominal * (1.0 + u.percent / 100.0 * rng.uniform(-1.0, 1.0)))
+    r = rng.uniform(-1.0, 1.0)
+    if u.distribution == "uniform":
+        return float(u.nominal * (1.0 + (u.high - 1.0) * r))
+    la, lb = math.log(u.low), math.log(u.high)
+    return float(u.nominal * math.exp(0.5 * (la + lb) + 0.5 * (lb - la) * r))
 
 
 # -- the plan -----------------------------------------------------------------------------------------------
@@ -168,6 +206,15 @@ class SweepPlan:
         row["status"] = "failed" if result.get("error") else "ok"
         row["error"] = result.get("error") or ""
         return row
+
+
+def _fields(s: Scenario) -> dict:
+    """The scenario's fields for the point ids; ``disturbance_time`` only when set, so the ids of the sweeps made
+    before it existed stay valid."""
+    d = asdict(s)
+    if d.get("disturbance_time") is None:
+        d.pop("disturbance_time", None)
+    return d
 
 
 def _digest(obj) -> str:
@@ -334,11 +381,11 @@ def plan_sweep(args) -> SweepPlan:
             raise SweepError(f"--uncertain {u.name}: plant.{u.name} is not a Real parameter")
         x0 = float(targets.plant_value(base_settings, u.name))
         if x0 == 0.0:
-            raise SweepError(f"--uncertain {u.name}={u.percent:g}%: the nominal value of plant.{u.name} is 0; a "
+            raise SweepError(f"--uncertain {u.name}={u.spec}: the nominal value of plant.{u.name} is 0; a "
                              "relative uncertainty needs a nonzero nominal value (set one with --set)")
-        uncertain[k] = u = Uncertain(u.name, u.percent, x0)
-        for x in (x0 * (1 - u.percent / 100), x0 * (1 + u.percent / 100)):
-            flag = f"--uncertain {u.name}={u.percent:g}% (nominal {x0:g})"
+        uncertain[k] = u = Uncertain(u.name, u.low, u.high, u.distribution, x0)
+        for x in (x0 * u.low, x0 * u.high):
+            flag = f"--uncertain {u.name}={u.spec} (nominal {x0:g})"
             targets.check_value("plant", u.name, x, flag)
             if targets.project_plant:  # cross-checks at the ends of the range (e.g. r_in < r_out)
                 from fmu_plant.errors import ParameterError
@@ -349,7 +396,7 @@ def plan_sweep(args) -> SweepPlan:
                     raise SweepError(f"{flag}: {exc}") from None
 
     plant_changes = bool(targets.project_plant)
-    description = {"scenario": asdict(base), "twin": asdict(twin) if twin else None,
+    description = {"scenario": _fields(base), "twin": _fields(twin) if twin else None,
                    "fmus": {k: str(v) for k, v in sorted(paths.items())}, "settings": [list(s) for s in settings]}
     base_key = _digest(description)
     grid = [()]
@@ -374,6 +421,8 @@ def plan_sweep(args) -> SweepPlan:
                 raise SweepError(f"point {', '.join(f'{c} = {x:g}' for c, x in p.values)}: {exc}") from None
     keys = metrics_mod.KEYS if twin is not None else tuple(k for k in metrics_mod.KEYS
                                                            if k not in metrics_mod.TWIN_KEYS)
+    if base.disturbance_time is not None:
+        keys = tuple(keys) + metrics_mod.DISTURBANCE_KEYS
     return SweepPlan(base, twin, paths, list(settings), axes, uncertain, samples, args.seed, points, keys,
                      base_key, bool(getattr(args, "keep_timeseries", False)), description)
 
