@@ -149,3 +149,43 @@ def test_growth_rate_is_undefined_without_a_window_or_an_oscillation():
     steady = np.full_like(t, -1e-2)  # a held deflection: no oscillation to grow or decay
     assert metrics.stability({"time": t, "tip_lateral": steady}, 8.0)["stable"] is None
     assert math.isnan(metrics.oscillation_growth_rate(t, steady, 8.0, 0.4))
+
+
+# -- decay time of the oscillation after a disturbance (issue 12 section 3) ------------------------------------
+@pytest.mark.parametrize("tau, f_hz", [(0.4, 8.0), (2.5, 0.9), (3.0, 5.5)])
+def test_decay_time_of_a_damped_oscillation_is_its_time_constant(tau, f_hz):
+    """x = held quasi-static deflection + a step of it at t_d + A exp(-(t - t_d) / tau) sin(2 pi f (t - t_d)):
+    the 1/e decay time after t_d is tau (crests on the envelope times a constant factor, log-linear between).
+    Through the 0.4 Hz quasi-static low-pass, a 0.9 Hz ring (the seed-appendix first mode) loses part of its
+    start to the quasi-static part: 5.5 % shorter; at 5.5 and 8 Hz the result is within 2 % (the earlier
+    vibration, 2 % of the ring, adds to the crests)."""
+    t = np.arange(0.0, 20.0 + 1e-9, 1e-3)
+    td = 12.0
+    after = t >= td
+    ring = np.where(after, 1e-3 * np.exp(-(t - td) / tau) * np.sin(2 * np.pi * f_hz * (t - td)), 0.0)
+    assert metrics.decay_time(t, ring, td) == pytest.approx(tau, rel=2e-3)
+    # with a quasi-static deflection (and a small earlier vibration) through the metric's own low-pass
+    x = -1e-2 * np.minimum(t / 8.0, 1.0) + 2e-5 * np.sin(2 * np.pi * f_hz * t) * (t < td) + ring
+    got = metrics.lateral_decay_time({"time": t, "tip_lateral": x}, td, 0.4)
+    assert got == pytest.approx(tau, rel=0.06 if f_hz < 1 else 0.03), (got, tau)
+    m = metrics.compute({"time": t, "tip_lateral": x, "tip_axial": 0 * t, "v_a[1]": 0 * t}, 200.0, 8.0,
+                        disturbance_time=td)
+    assert m["lateral_decay_time"] == got and "lateral_decay_time" not in metrics.compute(
+        {"time": t, "tip_lateral": x, "tip_axial": 0 * t, "v_a[1]": 0 * t}, 200.0, 8.0)
+
+
+def test_decay_time_is_inf_when_the_oscillation_does_not_decay_and_nan_without_one():
+    t = np.arange(0.0, 20.0 + 1e-9, 1e-3)
+    steady = 1e-3 * np.sin(2 * np.pi * 2.0 * t)
+    assert metrics.decay_time(t, steady, 12.0) == math.inf
+    assert math.isnan(metrics.decay_time(t, np.zeros_like(t), 12.0))
+
+
+def test_disturbance_time_of_a_scenario_is_checked():
+    doc = {"scenarios": [{"name": "a", "controller": "PassiveController", "disturbance_time": 12.0}]}
+    assert parse(doc)["a"].disturbance_time == 12.0
+    assert parse({"scenarios": [{"name": "a", "controller": "PassiveController"}]})["a"].disturbance_time is None
+    for bad in (-1.0, 20.0, "12", True):
+        doc["scenarios"][0]["disturbance_time"] = bad
+        with pytest.raises(ScenarioError, match="disturbance_time"):
+            parse(doc)

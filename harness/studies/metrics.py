@@ -11,6 +11,15 @@
 - ``settling_time``: the earliest time after which the lateral tip deflection stays within
   ``settling_band`` (default 5 %) of its peak around its final value (mean over the last second).
 - ``peak_voltage``/``rms_voltage``: max |v_a| and RMS over all channels and the whole run, with ``v_max``.
+- ``lateral_decay_time`` (only for a scenario with a ``disturbance_time`` t_d, e.g. a tip force pulse or a hub
+  speed step): the 1/e decay time of the lateral oscillation (deflection minus its quasi-static part) after the
+  disturbance, ``decay_time`` below; inf when the oscillation is not down to 1/e before the run ends.
+
+Decay time (``decay_time``): the crests of |y| for t >= t_d (local maxima of |y| sampled, y the oscillation),
+reduced to their running maximum from the end (the envelope: the largest crest still to come); from the
+largest crest A0 at t0, the time at which that envelope falls to A0 / e, interpolated linearly in log amplitude
+between the two crests around it, minus t0. For y = A exp(-(t - t_d) / tau) sin(w t + phi) every crest is the
+envelope times the same factor, so the result is tau (to the sampling; ``tests/test_harness_metrics.py``).
 
 Stability of a run (``stability``; columns of ``pipe-cosim sweep``, not of metrics.json):
 
@@ -34,6 +43,8 @@ KEYS = ("lateral_deflection_rms", "lateral_deflection_reduction_db", "lateral_pe
         "axial_oscillation_rms", "settling_time", "peak_voltage", "rms_voltage", "v_max")
 TWIN_KEYS = ("lateral_deflection_reduction_db", "lateral_peak_reduction_db", "axial_deflection_reduction_db")
 
+
+DISTURBANCE_KEYS = ("lateral_decay_time",)  # metrics.json keys of a scenario with a disturbance_time
 
 STABILITY_KEYS = ("oscillation_growth_rate", "stable")
 STABILITY_MIN_WINDOW = 2.0  # s after the spin-up
@@ -98,9 +109,40 @@ def deflection_metrics(series: dict, spinup_end: float, cutoff_hz: float) -> dic
     return out
 
 
+def decay_time(time, y, t_start: float) -> float:
+    """1/e decay time (s) of the oscillation y after ``t_start`` (module docstring); nan without two crests,
+    inf when the envelope does not fall to 1/e of its largest crest before the end."""
+    time, y = np.asarray(time, float), np.abs(np.asarray(y, float))
+    keep = time >= t_start - 1e-12
+    t, a = time[keep], y[keep]
+    if t.size < 3:
+        return math.nan
+    k = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] > a[2:])) + 1  # crests of |y|
+    if k.size < 2:
+        return math.nan
+    tc, ac = t[k], a[k]
+    i0 = int(np.argmax(ac))
+    tc, ac = tc[i0:], np.maximum.accumulate(ac[i0:][::-1])[::-1]  # envelope: the largest crest still to come
+    target = ac[0] / math.e
+    below = np.flatnonzero(ac <= target)
+    if ac[0] <= 0.0 or below.size == 0:
+        return math.inf
+    j = int(below[0])
+    la, lb, lt = math.log(ac[j - 1]), math.log(ac[j]), math.log(target)
+    tj = tc[j - 1] + (tc[j] - tc[j - 1]) * ((la - lt) / (la - lb) if la > lb else 1.0)
+    return float(tj - tc[0])
+
+
+def lateral_decay_time(series: dict, t_disturbance: float, cutoff_hz: float) -> float:
+    """``decay_time`` of the lateral tip oscillation (deflection minus its quasi-static part) after t_d."""
+    t, x = series["time"], series["tip_lateral"]
+    return decay_time(t, x - quasi_static(t, x, cutoff_hz), t_disturbance)
+
+
 def compute(series: dict, v_max: float, spinup_end: float, cutoff_hz: float = 0.4, band: float = 0.05,
-            twin: dict | None = None) -> dict:
-    """The metrics.json dict of one run (``twin``: the uncontrolled twin's series, or None)."""
+            twin: dict | None = None, disturbance_time: float | None = None) -> dict:
+    """The metrics.json dict of one run (``twin``: the uncontrolled twin's series, or None; with
+    ``disturbance_time`` also the decay time of the oscillation after it)."""
     m = deflection_metrics(series, spinup_end, cutoff_hz)
     volts = np.concatenate([np.abs(series[c]) for c in voltage_columns(series)]) if voltage_columns(series) \
         else np.zeros(1)
@@ -121,7 +163,10 @@ def compute(series: dict, v_max: float, spinup_end: float, cutoff_hz: float = 0.
         out["lateral_deflection_reduction_db"] = reduction_db(u["lateral_deflection_rms"], m["lateral_deflection_rms"])
         out["lateral_peak_reduction_db"] = reduction_db(u["lateral_peak"], m["lateral_peak"])
         out["axial_deflection_reduction_db"] = reduction_db(u["axial_deflection_rms"], m["axial_deflection_rms"])
-    return {k: out[k] for k in KEYS if k in out}
+    out = {k: out[k] for k in KEYS if k in out}
+    if disturbance_time is not None:
+        out["lateral_decay_time"] = lateral_decay_time(series, disturbance_time, cutoff_hz)
+    return out
 
 
 def oscillation_growth_rate(time, x, spinup_end: float, cutoff_hz: float) -> float:

@@ -26,7 +26,9 @@ _COLUMNS = (  # (header, metrics key, scale, format)
     ("V peak", "peak_voltage", 1, "{:.1f}"),
     ("V RMS", "rms_voltage", 1, "{:.1f}"),
     ("v_max", "v_max", 1, "{:.0f}"),
+    ("decay s", "lateral_decay_time", 1, "{:.2f}"),  # disturbance scenarios only
 )
+_OPTIONAL = {"lateral_decay_time"}  # columns shown only when some row has them
 
 
 def _cell(metrics: dict, key: str, scale: float, fmt: str) -> str:
@@ -39,8 +41,9 @@ def _cell(metrics: dict, key: str, scale: float, fmt: str) -> str:
 
 
 def table_rows(results: list[dict]) -> tuple[list[str], list[list[str]]]:
-    header = ["case"] + [c[0] for c in _COLUMNS]
-    rows = [[r.get("label", r["name"])] + [_cell(r["metrics"], k, s, f) for _, k, s, f in _COLUMNS] for r in results if r["metrics"]]
+    cols = [c for c in _COLUMNS if c[1] not in _OPTIONAL or any(c[1] in (r["metrics"] or {}) for r in results)]
+    header = ["case"] + [c[0] for c in cols]
+    rows = [[r.get("label", r["name"])] + [_cell(r["metrics"], k, s, f) for _, k, s, f in cols] for r in results if r["metrics"]]
     return header, rows
 
 

@@ -182,7 +182,7 @@ def scenario_metrics(result: RunResult, twin: RunResult | None) -> dict | None:
     # a run stopped by an error has a shorter record: no reductions against the full-length twin
     twin_series = twin.series if twin is not None and twin.error is None and result.error is None else None
     return metrics_mod.compute(result.series, result.v_max, result.spinup_end, s.quasi_static_cutoff_hz,
-                               s.settling_band, twin_series)
+                               s.settling_band, twin_series, s.disturbance_time)
 
 
 def finish(result: RunResult, twin: RunResult | None, figures: bool = True) -> None:

@@ -33,7 +33,7 @@ DRIVEN_INPUTS = ("Omega_in", "Omega_dot_in", "U_in", "U_dot_in", "F_tip")
 _DEFAULTS = {"plant": "RotatingPipe", "step": 1e-3, "stop_time": 20.0, "output_interval": 0.01, "master": "jacobi",
              "spinup_end": 8.0, "quasi_static_cutoff_hz": 0.4, "settling_band": 0.05}
 _KEYS = set(_DEFAULTS) | {"name", "description", "group", "configuration", "controller", "twin", "parameters",
-                          "plant_parameters", "controller_parameters", "unconnected", "inputs"}
+                          "plant_parameters", "controller_parameters", "unconnected", "inputs", "disturbance_time"}
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,7 @@ class Scenario:
     controller_parameters: dict = field(default_factory=dict)
     unconnected: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)  # {(instance, input): TimeTable}
+    disturbance_time: float | None = None  # s: start of a disturbance (metrics.json gets its decay time)
 
     def with_(self, **changes) -> "Scenario":
         return replace(self, **changes)
@@ -117,6 +118,11 @@ def parse(doc: dict, source: str = "scenarios file") -> dict[str, Scenario]:
             if not isinstance(merged.get(key, {}), dict):
                 raise ScenarioError(f"{where}: {key!r} must be an object")
         merged["inputs"] = _input_tables(where, merged.get("inputs", {}))
+        td = merged.get("disturbance_time")
+        if td is not None and (isinstance(td, bool) or not isinstance(td, (int, float)) or not math.isfinite(td)
+                               or not 0 <= td < merged["stop_time"]):
+            raise ScenarioError(f"{where}: disturbance_time = {td!r} is not accepted; accepted: a number of seconds "
+                                f"from 0 to below stop_time = {merged['stop_time']:g}")
         if entry["name"] in out:
             raise ScenarioError(f"{where}: the name is used twice")
         out[entry["name"]] = Scenario(**merged)
