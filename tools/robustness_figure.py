@@ -9,8 +9,8 @@ Each sweep folder holds one (case, controller) of the study, run as (docs/contro
 ``python tools/robustness_figure.py [--root results/mc] [LABEL=FOLDER ...]`` prints, per folder, the points
 (ok / failed), the median and 5th percentile of the lateral RMS and peak reductions (dB against the passive twin
 of the same plant), the share of unstable points (``stable`` false, i.e. an oscillation growing faster than
-5 %/s after the spin-up, or a failed point: a loop that drove the plant past its limits) and the largest peak
-voltage; and writes ``robustness.png`` into the root: the distributions of both reductions side by side per
+5 %/s after the spin-up, or a failed point: a loop that drove the plant past its limits), the largest peak
+voltage and the median lateral oscillation (RMS of the deflection minus its quasi-static part); and writes ``robustness.png`` into the root: the distributions of both reductions side by side per
 case and controller (box: quartiles, whiskers: 5th-95th percentile, dots: the points).
 LABEL is ``CASE/CONTROLLER``; without arguments the folders of the study's design (``DESIGN``) that exist.
 """
@@ -28,12 +28,14 @@ from harness.sweep.table import read_table
 DESIGN = (  # (label CASE/CONTROLLER, folder under the root)
     ("appendix-w1-u0.5/adaptive-robust", "app-ar"),
     ("appendix-w1-u0.5/AR, adaptation off", "app-ar-off"),
+    ("appendix-w1-u0.5/AR, integral off", "app-ar-noint"),
     ("appendix-w1-u0.5/PD", "app-pd"),
     ("appendix-w1-u0.5/sensor-based", "app-sensor"),
     ("appendix-w1-u1/adaptive-robust", "app-u1-ar"),
     ("appendix-w1-u1/PD", "app-u1-pd"),
     ("layers-1m-w1-u0.5/adaptive-robust", "l1m-ar"),
     ("layers-1m-w1-u0.5/AR, adaptation off", "l1m-ar-off"),
+    ("layers-1m-w1-u0.5/AR, integral off", "l1m-ar-noint"),
     ("layers-1m-w1-u0.5/sensor-based", "l1m-sensor"),
 )
 METRICS = (("lateral_deflection_reduction_db", "RMS reduction after the spin-up (dB)"),
@@ -50,17 +52,19 @@ def summary(rows: list[dict]) -> dict:
     unstable = sum(1 for r in ok if r["stable"] == 0.0) + out["failed"]
     out["unstable_share"] = unstable / len(rows) if rows else math.nan
     out["peak_voltage"] = max((r["peak_voltage"] for r in ok), default=math.nan)
+    osc = [r["lateral_oscillation_rms"] for r in ok]
+    out["oscillation"] = float(np.median(osc)) if osc else math.nan
     return out
 
 
 def markdown(results: list[tuple[str, dict]]) -> str:
     lines = ["| case | controller | points (ok / failed) | RMS dB: median, 5th pct, min | peak dB: median, 5th pct, "
-             "min | unstable | max V |", "|---|---|---|---|---|---|---|"]
+             "min | unstable | max V | median osc (um) |", "|---|---|---|---|---|---|---|---|"]
     for label, s in results:
         case, _, ctl = label.partition("/")
         cells = [", ".join(f"{x:.1f}" for x in s[k]) for k, _ in METRICS]
         lines.append(f"| {case} | {ctl} | {s['points']} ({s['ok']} / {s['failed']}) | {cells[0]} | {cells[1]} | "
-                     f"{100 * s['unstable_share']:.0f} % | {s['peak_voltage']:.0f} |")
+                     f"{100 * s['unstable_share']:.0f} % | {s['peak_voltage']:.0f} | {1e6 * s['oscillation']:.3g} |")
     return "\n".join(lines)
 
 
