@@ -10,7 +10,8 @@ Each sweep folder holds one (case, controller) of the study, run as (docs/contro
 (ok / failed), the median and 5th percentile of the lateral RMS and peak reductions (dB against the passive twin
 of the same plant), the share of unstable points (``stable`` false, i.e. an oscillation growing faster than
 5 %/s after the spin-up, or a failed point: a loop that drove the plant past its limits), the largest peak
-voltage and the median lateral oscillation (RMS of the deflection minus its quasi-static part); and writes ``robustness.png`` into the root: the distributions of both reductions side by side per
+voltage, the median lateral oscillation (RMS of the deflection minus its quasi-static part) and the parameter
+whose error costs most (the most negative correlation of the RMS reduction with |log(x / median x)|); and writes ``robustness.png`` into the root: the distributions of both reductions side by side per
 case and controller (box: quartiles, whiskers: 5th-95th percentile, dots: the points).
 LABEL is ``CASE/CONTROLLER``; without arguments the folders of the study's design (``DESIGN``) that exist.
 """
@@ -38,6 +39,7 @@ DESIGN = (  # (label CASE/CONTROLLER, folder under the root)
     ("layers-1m-w1-u0.5/AR, integral off", "l1m-ar-noint"),
     ("layers-1m-w1-u0.5/sensor-based", "l1m-sensor"),
 )
+UNCERTAIN = ("EI", "rho_fluid", "m_tip", "damping_beta")
 METRICS = (("lateral_deflection_reduction_db", "RMS reduction after the spin-up (dB)"),
            ("lateral_peak_reduction_db", "peak reduction (dB)"))
 
@@ -52,6 +54,14 @@ def summary(rows: list[dict]) -> dict:
     unstable = sum(1 for r in ok if r["stable"] == 0.0) + out["failed"]
     out["unstable_share"] = unstable / len(rows) if rows else math.nan
     out["peak_voltage"] = max((r["peak_voltage"] for r in ok), default=math.nan)
+    # which parameter's error costs most: correlation of the RMS reduction with |log(x / x_median)| per parameter
+    red = np.array([r[METRICS[0][0]] for r in ok], float)
+    corr = {}
+    for name in UNCERTAIN:
+        x = np.array([r.get(name, math.nan) for r in ok], float)
+        if len(ok) > 2 and np.all(np.isfinite(x)) and np.all(x > 0) and np.all(np.isfinite(red)):
+            corr[name] = float(np.corrcoef(np.abs(np.log(x / np.median(x))), red)[0, 1])
+    out["worst_parameter"] = min(corr.items(), key=lambda kv: kv[1]) if corr else ("-", math.nan)
     osc = [r["lateral_oscillation_rms"] for r in ok]
     out["oscillation"] = float(np.median(osc)) if osc else math.nan
     return out
@@ -59,12 +69,13 @@ def summary(rows: list[dict]) -> dict:
 
 def markdown(results: list[tuple[str, dict]]) -> str:
     lines = ["| case | controller | points (ok / failed) | RMS dB: median, 5th pct, min | peak dB: median, 5th pct, "
-             "min | unstable | max V | median osc (um) |", "|---|---|---|---|---|---|---|---|"]
+             "min | unstable | max V | median osc (um) | costliest error (corr.) |", "|---|---|---|---|---|---|---|---|---|"]
     for label, s in results:
         case, _, ctl = label.partition("/")
         cells = [", ".join(f"{x:.1f}" for x in s[k]) for k, _ in METRICS]
         lines.append(f"| {case} | {ctl} | {s['points']} ({s['ok']} / {s['failed']}) | {cells[0]} | {cells[1]} | "
-                     f"{100 * s['unstable_share']:.0f} % | {s['peak_voltage']:.0f} | {1e6 * s['oscillation']:.3g} |")
+                     f"{100 * s['unstable_share']:.0f} % | {s['peak_voltage']:.0f} | {1e6 * s['oscillation']:.3g} | "
+                     f"{s['worst_parameter'][0]} ({s['worst_parameter'][1]:.2f}) |")
     return "\n".join(lines)
 
 
