@@ -39,7 +39,7 @@ from harness.packaging.description import _types_element, _units_element, docume
 from harness.packaging.metadata import AUTHOR, COPYRIGHT, LICENSE, PROJECT_VERSION, BuildError
 from harness.packaging.native_fmu import (INCLUDE_DIRS, MODEL_SOURCES, NativeBuildError, _c_double, _c_string,
                                           _headers, compile_binary, find_compiler, fmi_include, model_config,
-                                          native_ports, parse_settings)
+                                          native_ports, parse_settings, variable_names)
 
 FMI3_SOURCES = ("fmu_common/native/fmi3_cosim.c",)
 #: FMI 3.0 platform tuples of the binaries (FMI 3.0 section 2.5.1.1)
@@ -487,5 +487,6 @@ def run_fmi3_build(args, required: bool) -> int:
     if not settings:  # the variants the shipped scenarios need
         from harness.packaging.variants import build_variants
 
-        status = max(status, build_variants(out, args, build_fmi3_fmus, validate_fmi3, "FMI 3.0, native C"))
+        status = max(status, build_variants(out, args, build_fmi3_fmus, validate_fmi3, "FMI 3.0, native C",
+                                            variable_names(args.model, args.modes)))
     return status

@@ -92,6 +92,11 @@ def python_slave(model: str, n_modes: int):
         return cls(instance_name="pipe-cosim-native-build", resources=tmp)
 
 
+def variable_names(models, n_modes: int) -> set[str]:
+    """The variable names of the Python FMUs of ``models`` (None: all), whose ports the native FMUs share."""
+    return {p.name for m in (models or MODELS) for p in python_slave(m, n_modes).ports}
+
+
 def _value_text(port, value) -> str:
     if port.type == "Enumeration":
         return f"{value} ({port.enumeration.items[value - 1]})"
@@ -458,5 +463,5 @@ def run_native_build(args, required: bool) -> int:
     if not settings:  # the variants the shipped scenarios need
         from harness.packaging.variants import build_variants
 
-        status = max(status, build_variants(out, args, build_native_fmus, validate_fmu, "native C"))
+        status = max(status, build_variants(out, args, build_native_fmus, validate_fmu, "native C", variable_names(args.model, args.modes)))
     return status

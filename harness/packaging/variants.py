@@ -15,7 +15,6 @@ A Python FMU compiles nothing in and is returned as it is.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from harness.errors import ScenarioError
@@ -79,17 +78,15 @@ def pick_variant(path, parameters: dict) -> Path:
         f"there with pipe-cosim build {flag} {sets} --out {path.parent}/NAME (or run the Python FMUs)")
 
 
-def build_variants(out: Path, args, build, validate, label: str) -> int:
+def build_variants(out: Path, args, build, validate, label: str, known: set[str]) -> int:
     """``pipe-cosim build``: each of VARIANTS into ``out/<name>/`` with ``build`` (the native or FMI 3.0 builder of
-    ``args.model``), each FMU checked by ``validate``; returns the status (0, 1: problems, 2: a failed build)."""
+    ``args.model``), each FMU checked by ``validate``; ``known``: the names of the variables of the FMUs built
+    (a variant none of whose parameters they have is skipped). Returns the status (0, 1: problems, 2: a failed
+    build)."""
     import sys
 
     from harness.packaging.metadata import BuildError
 
-    from harness.packaging.build import MODELS
-    from harness.packaging.native_fmu import python_slave
-
-    known = {p.name for m in (args.model or MODELS) for p in python_slave(m, args.modes).ports}
     status = 0
     for name, values in VARIANTS.items():
         if not set(values) & known:  # e.g. PassiveController alone: nothing of it is compiled in differently
