@@ -3,8 +3,8 @@
 # modelica/Reference-FMUs with the system's libraries instead of the self-built ones its CMakeLists.txt expects.
 #
 #   apt-get install -y libxml2-dev zlib1g-dev libminizip-dev libsundials-dev    # Debian 12
-#   git clone --branch v0.0.39 https://github.com/modelica/Reference-FMUs /tmp/Reference-FMUs
-#   tools/build_fmusim.sh /tmp/Reference-FMUs /tmp/fmusim     # -> /tmp/fmusim/fmusim
+#   git clone --branch v0.0.39 https://github.com/modelica/Reference-FMUs REFERENCE_FMUS_DIR
+#   tools/build_fmusim.sh REFERENCE_FMUS_DIR BUILD_DIR     # -> BUILD_DIR/fmusim
 #
 # Tested with v0.0.39 on Debian 12 (gcc 12, SUNDIALS 6.4: SUN_COMM_NULL, new in SUNDIALS 7, is NULL there;
 # fmusim's own copy of minizip is replaced by libminizip). Nothing of the checkout is kept in this repository.

@@ -1,7 +1,7 @@
 """The FMI 3.0 (and native FMI 2.0) plant in fmusim, the Reference FMUs' simulator, against FMPy: prints the deviations.
 
-    tools/build_fmusim.sh /tmp/Reference-FMUs /tmp/fmusim          # once (needs the network for the checkout)
-    python tools/fmusim_interop.py --fmusim /tmp/fmusim/fmusim [--stop 20] [--out DIR]
+    tools/build_fmusim.sh REFERENCE_FMUS_DIR BUILD_DIR          # once (needs the network for the checkout)
+    python tools/fmusim_interop.py --fmusim BUILD_DIR/fmusim [--stop 20] [--out DIR]
 
 Builds dist-like FMI 3.0 and native FMI 2.0 FMUs under DIR (or a temporary folder), then runs the plant alone
 (actuator voltages at their start value 0: the uncontrolled pipe) for a few seed settings twice: in fmusim
