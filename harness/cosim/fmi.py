@@ -64,6 +64,9 @@ def read_variables(md) -> dict[str, Variable]:
 class FMUInstance:
     """An instantiated co-simulation FMU with its variables by name and its log messages."""
 
+    #: The API's terminate and free functions (``close``); FMU3Instance names FMI 3.0's.
+    _TERMINATE, _FREE = "fmi2Terminate", "fmi2FreeInstance"
+
     def __init__(self, path: str | Path, name: str, logging: bool = True):
         self.path = Path(path)
         self.name = name
@@ -277,16 +280,17 @@ class FMUInstance:
 
     def close(self) -> None:
         """Terminate (if stepping) and free the instance; never raises."""
+        self._step = None  # bound to the component freed below
         if self.fmu is None:
             return
         try:
             if self.fmu.component and self._state == "stepping":
-                self.fmu.fmi2Terminate(self.fmu.component)
+                getattr(self.fmu, self._TERMINATE)(self.fmu.component)
         except Exception:
             pass
         try:
             if self.fmu.component:
-                self.fmu.fmi2FreeInstance(self.fmu.component)
+                getattr(self.fmu, self._FREE)(self.fmu.component)
         except Exception:
             pass
         self._release()

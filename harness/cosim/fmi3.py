@@ -172,6 +172,8 @@ class _MultiPlan:
 class FMU3Instance(FMUInstance):
     """An instantiated FMI 3.0 co-simulation FMU with a flat view of its variables (arrays as elements)."""
 
+    _TERMINATE, _FREE = "fmi3Terminate", "fmi3FreeInstance"
+
     def __init__(self, path: str | Path, name: str, logging: bool = True):
         self.path = Path(path)
         self.name = name
@@ -367,21 +369,6 @@ class FMU3Instance(FMUInstance):
                                self.take_messages())
         self.time = t + h
 
-    def close(self) -> None:
-        self._step = None
-        if self.fmu is None:
-            return
-        try:
-            if self.fmu.component and self._state == "stepping":
-                self.fmu.fmi3Terminate(self.fmu.component)
-        except Exception:
-            pass
-        try:
-            if self.fmu.component:
-                self.fmu.fmi3FreeInstance(self.fmu.component)
-        except Exception:
-            pass
-        self._release()
 
 
 
