@@ -367,7 +367,9 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
                    "pipe's state from the sensor layers' voltages v_s and the hub motion (Omega, Omega_dot); the "
                    "default law of AdaptiveRobustController (feedforward of the hub motion, integral action, voltage "
                    "budget, the seed's adaptive-robust feedback) acts on the estimate. Assumed sensor noise: standard "
-                   "deviation sqrt(sigma_s^2 + (sigma_rel v_s)^2) per channel. It does not read the plant's "
+                   "deviation sqrt(sigma_s^2 + (sigma_rel v_s)^2) per channel; assumed model error: constant "
+                   "relative errors of the hub loads (prior sigma_load) and of the elastic stiffness (prior "
+                   "sigma_stiffness), estimated as disturbance states. It does not read the plant's "
                    "generalised coordinates and does not depend on the plant's basis")
     nominal = STATIC_PARAMETERS + ("damping_beta",)
     reads_coordinates = False  # its own model's basis (``basis``) is internal: any plant basis and n will do
@@ -405,7 +407,11 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
                 ("sigma_s", 1e-3, True, "Assumed sensor noise floor (standard deviation, V)"),
                 ("sigma_rel", 0.01, False, "Assumed sensor noise relative to the signal (standard deviation / |v_s|)"),
                 ("sigma_f", 1.0, False, "Assumed process noise: standard deviation of an unmodelled generalised force "
-                                        "per coordinate (N)")):
+                                        "per coordinate (N)"),
+                ("sigma_load", 0.2, False, "Assumed model error: prior standard deviation of the relative error of the "
+                                           "nominal hub load, axial and lateral (disturbance states)"),
+                ("sigma_stiffness", 0.1, False, "Assumed model error: prior standard deviation of the relative error "
+                                                "of the elastic stiffness (EI; disturbance state)")):
             port = Port(name, "Real", "parameter", "fixed", initial="exact", unit="V" if name == "sigma_s" else
                         ("N" if name == "sigma_f" else None), start=value, low=0.0, low_open=low_open, group="Gains",
                         description="")
@@ -427,4 +433,5 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
             v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
             eps_min=v["eps_min"], slew=v["slew"])
         return SensorBasedLaw(NominalDynamics(model), law, sigma_s=v["sigma_s"], sigma_rel=v["sigma_rel"],
-                              sigma_f=v["sigma_f"])
+                              sigma_f=v["sigma_f"],
+                              sigma_load=v["sigma_load"], sigma_stiffness=v["sigma_stiffness"])

@@ -1,5 +1,6 @@
-"""Sensor-based controller (issue 12, section 2): a Kalman filter on the controller's own nominal model
-estimates the state from the sensor layers' voltages, and the default law acts on the estimate.
+"""Sensor-based controller (issue 12, sections 2 and 3): a Kalman filter on the controller's own nominal model,
+augmented with disturbance states for the model error, estimates the state from the sensor layers' voltages, and
+the default law acts on the estimate.
 
 Inputs per communication step: the sensor voltages ``v_s`` (N channels, V) and the hub's ``Omega``,
 ``Omega_dot``; nothing from the plant's generalised coordinates. The filter carries its own model (a
@@ -7,29 +8,51 @@ Inputs per communication step: the sensor voltages ``v_s`` (N channels, V) and t
 depend on the plant's basis or its number of modes: any plant that gives the sensor voltages of the same
 layers can be controlled.
 
-Nominal model, linearised about q = 0 (exact in the hub motion, as ``robust.QuasiStaticModel``)::
+Nominal model, linearised about q = 0 (exact in the hub motion, as ``robust.QuasiStaticModel``), with four
+disturbance states d = [alpha_ax, alpha_sp, alpha_eu, kappa], constant relative errors of the model::
 
-    M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a,    C(Om) = C0 + Om C1
-    v_s = H q,  H = K_pea^T / C_p                                (seed Eq. 15, open-circuit layers)
+    M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a + B(Om, Omd, q) d,   C(Om) = C0 + Om C1
+    B d = alpha_ax P_ax(Om, Omd)                  the axial hub load (centrifugal; all axial rows of P)
+        + alpha_sp (P0 + Om P1 + Om^2 P2)_lat     the lateral load of the hub speed (Coriolis of the flow)
+        + alpha_eu (Omd P3)_lat                   the lateral Euler load of the spin-up
+        - kappa K_el q_s                          an error of the elastic stiffness (EI, EA): K_el = K0 at U = 0,
+                                                  q_s the default law's quasi-static state of the step
+    v_s = H q,  H = K_pea^T / C_p                 (seed Eq. 15, open-circuit layers)
 
-Discretisation: one Newmark step (average acceleration) of length h with v_a and the hub held, the
+Why these: the plant's uncertain parameters (EI, rho_fluid, m_tip, damping) change the hub loads (fluid mass:
+Coriolis and centrifugal; tip mass: Euler and centrifugal) and the stiffness; a filter without disturbance
+states attributes such a constant mismatch to whatever its gain favours, and the integral action then drives
+the *estimated* tip to zero, not the real one (EI -10 % in seed-appendix: the estimate 51 % of the lag off,
+docs/control.md). With them, a constant error the two layers can see is estimated and the steady estimate is
+unbiased. Limit (docs/control.md): the two layers give one bending and one axial signal; in the seed layout
+(short patch, actuator and sensor collocated) 90 % of the bending signal is the actuator's own curvature, so a
+load error (alpha_sp) and a stiffness error (kappa) look alike there, and the priors decide between them.
+
+Discretisation: one Newmark step (average acceleration) of length h with v_a, B d and the hub held, the
 integrator the plant uses, so the nominal filter model is the plant's own discrete map when the parameters
-agree. Kalman filter on x = [q, qd] (2n + 2n), per step::
+agree. Kalman filter on z = [q, qd, d] (2m + 2m + 4), per step::
 
-    update at t_k:   K_k = P^- H'^T (H' P^- H'^T + R)^-1,  x = x^- + K_k (v_s - H' x^-),  P = (I - K_k H') P^-
+    update at t_k:   K_k = P^- H'^T (H' P^- H'^T + R)^-1,  z = z^- + K_k (v_s - H' z^-),  P = (I - K_k H') P^-
+                     d projected on [-D_MAX, D_MAX] (D_MAX = 0.5: errors beyond 50 % are not modelled)
     law:             v_a = law.output(q, qd, Om, Omd)        (the default law, fmu_controller/robust.py)
-    predict:         x^- = F x + G (P - K_pea v_a),  P^- = F P F^T + G Q G^T
+    predict:         [q, qd]^- = F [q, qd] + G (P - K_pea v_a) + G B(q) d,  d^- = d
+                     P^- = Fa P Fa^T + G Q G^T,  Fa = [[F, G B], [0, I]]
 
-with H' = [H, 0]. Assumed noise (parameters): sensor noise of standard deviation
+with H' = [H, 0, 0]. The stiffness error acts on q_s, not on the estimate q: a smooth, known regressor (with
+the estimate, or the static state under the applied voltage, the sensor noise that the feedback puts into both
+biases kappa: with 1 % noise it ran to -0.1 in 2 s on the nominal plant). Assumed noise and model error (parameters): sensor noise of standard deviation
 sqrt(sigma_s^2 + (sigma_rel v_s)^2) on each channel, white at the communication step (defaults sigma_s =
 1e-3 V, sigma_rel = 0.01: 1 % of the signal; the layers read ~1 V with stiff layers, ~2 kV open-circuit in
 seed-appendix); process noise ``sigma_f`` (N, standard deviation of an unmodelled generalised force per
-coordinate, white, held over a step; default 1 N, which makes the filter follow the sensors closely). The
-initial state is the rest, x = 0, with covariance ``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2)`` (default sigma_q0 = 1e-8 m: the
-pipe starts at rest).
+coordinate, white, held over a step; default 1 N, which makes the filter follow the sensors closely); the
+disturbances constant (no process noise) with prior standard deviations ``sigma_load`` (the three alphas,
+default 0.2) and ``sigma_stiffness`` (kappa, default 0.1), independent, zero mean; sigma_load = sigma_stiffness = 0
+gives the plain filter on [q, qd]. The initial state is the rest, z = 0, with covariance
+``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2, sigma_load^2 (3), sigma_stiffness^2)`` (default sigma_q0 =
+1e-8 m: the pipe starts at rest).
 
-State: the law's state, x (4n), P (4n x 4n), the hub values of the last step. The time-varying filter costs
-a handful of (4n x 4n) products per step.
+State: the law's state, z (4n + 4), P (4n + 4 square), the hub values of the last step. The time-varying filter
+costs a handful of (4n + 4 square) products per step.
 """
 from __future__ import annotations
 
@@ -42,6 +65,10 @@ from .laws import ControlLaw, _positive_scalar, _reject
 from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel
 
 __all__ = ["NominalDynamics", "SensorBasedLaw"]
+
+N_DIST = 4  # disturbance states: relative errors of the axial load, the lateral hub-speed load, the lateral Euler
+            # load and the elastic stiffness (module docstring)
+D_MAX = 0.5  # their range: each estimate is projected on [-D_MAX, D_MAX] after the update
 
 
 class NominalDynamics:
@@ -59,6 +86,8 @@ class NominalDynamics:
             _reject("model", "a plant without a piezo patch", "a model with sensing layers (capacitance > 0)")
         self.H = model.K_pea.T / model.capacitance
         self.m = m
+        # the elastic (structural) stiffness: K at rest without flow (the U^0 term of K0)
+        self.K_el = QuasiStaticModel.from_model(type(model)(model.params.replace(U=0.0), model.n, model.basis)).K[0]
         self.basis, self.n = model.basis, model.n
 
     def step_map(self, Om, Omd, h):
@@ -81,6 +110,11 @@ class NominalDynamics:
         G = np.vstack([0.25 * h * h * (A0f + A1f), 0.5 * h * (A0f + A1f)])
         return F, G
 
+    def static_state(self, Om, Omd, f):
+        """q with K(Om, Omd) q = f: the nominal static state under the generalised force f."""
+        qs = self.quasi_static
+        return np.linalg.solve(qs.K[0] + Om * qs.K[1] + Om * Om * qs.K[2] + Omd * qs.K[3], f)
+
     def load(self, Om, Omd):
         qs = self.quasi_static
         return qs.P[0] + Om * qs.P[1] + Om * Om * qs.P[2] + Omd * qs.P[3]
@@ -97,7 +131,7 @@ class SensorBasedLaw(ControlLaw):
     needs_sensors = True
 
     def __init__(self, dynamics: NominalDynamics, law: FeedforwardAdaptiveRobustLaw, sigma_s=1e-3, sigma_rel=0.01,
-                 sigma_f=1.0, sigma_q0=1e-8, h=1e-3):
+                 sigma_f=1.0, sigma_q0=1e-8, h=1e-3, sigma_load=0.2, sigma_stiffness=0.1):
         if not isinstance(dynamics, NominalDynamics):
             _reject("dynamics", dynamics, "a NominalDynamics")
         if not isinstance(law, FeedforwardAdaptiveRobustLaw) or law.ndof != dynamics.m:
@@ -110,16 +144,35 @@ class SensorBasedLaw(ControlLaw):
         self.sigma_f = _positive_scalar("sigma_f", sigma_f, allow_zero=True)
         self.sigma_q0 = _positive_scalar("sigma_q0", sigma_q0)
         self.h = _positive_scalar("h", h)
-        self.Hx = np.hstack([dynamics.H, np.zeros_like(dynamics.H)])
+        self.sigma_load = _positive_scalar("sigma_load", sigma_load, allow_zero=True)
+        self.sigma_stiffness = _positive_scalar("sigma_stiffness", sigma_stiffness, allow_zero=True)
+        m = dynamics.m
+        self.Hx = np.hstack([dynamics.H, np.zeros_like(dynamics.H), np.zeros((dynamics.H.shape[0], N_DIST))])
+        self._axial = np.r_[np.ones(dynamics.n), np.zeros(m - dynamics.n)]  # q = [q1 (axial), q2 (lateral)]
         self.reset(0.0)
 
     def reset(self, t0: float = 0.0) -> None:
         super().reset(t0)
         m = self.dyn.m
         self.law.reset(t0)
-        self.x_pred = np.zeros(2 * m)
-        self.P_pred = np.diag(np.r_[np.full(m, self.sigma_q0**2), np.full(m, (self.sigma_q0 / 0.1) ** 2)])
+        self.x_pred = np.zeros(2 * m + N_DIST)
+        self.P_pred = np.diag(np.r_[np.full(m, self.sigma_q0**2), np.full(m, (self.sigma_q0 / 0.1) ** 2),
+                                    np.full(N_DIST - 1, self.sigma_load**2), self.sigma_stiffness**2])
         self._post = None  # (key, x, P) of the update at the current time
+
+    def disturbance(self, v_s, Omega=0.0, Omega_dot=0.0):
+        """(alpha_axial, alpha_speed, alpha_euler, kappa): the estimated relative model errors (module docstring)."""
+        v_s, _, _ = self._sensors(v_s, Omega, Omega_dot)
+        return self._update(v_s)[0][2 * self.dyn.m:].copy()
+
+    def _disturbance_map(self, Om, Omd, q_s):
+        """B (m x 4): the generalised force B d of the disturbance states (module docstring; q_s: the nominal
+        static state under the applied voltage)."""
+        P = self.dyn.quasi_static.P
+        a = self._axial
+        speed = P[0] + Om * P[1] + (Om * Om) * P[2]
+        euler = Omd * P[3]
+        return np.column_stack([(speed + euler) * a, speed * (1.0 - a), euler * (1.0 - a), -(self.dyn.K_el @ q_s)])
 
     def _sensors(self, v_s, Omega, Omega_dot):
         v_s = np.asarray(v_s, dtype=float)
@@ -138,6 +191,8 @@ class SensorBasedLaw(ControlLaw):
         S = Hx @ P @ Hx.T + np.diag(self.sigma_s**2 + (self.sigma_rel * v_s) ** 2)  # R of this measurement
         K = np.linalg.solve(S, Hx @ P).T
         x = self.x_pred + K @ (v_s - Hx @ self.x_pred)
+        n2 = 2 * self.dyn.m
+        x[n2:] = np.minimum(np.maximum(x[n2:], -D_MAX), D_MAX)  # projection on the modelled range of the errors
         P = P - K @ Hx @ P
         self._post = (key, x, 0.5 * (P + P.T))
         return x, self._post[2]
@@ -147,28 +202,55 @@ class SensorBasedLaw(ControlLaw):
         v_s, _, _ = self._sensors(v_s, Omega, Omega_dot)
         x, _ = self._update(v_s)
         m = self.dyn.m
-        return x[:m], x[m:]
+        return x[:m], x[m:2 * m]
 
     def output(self, v_s, Omega=0.0, Omega_dot=0.0) -> np.ndarray:
         v_s, Om, Omd = self._sensors(v_s, Omega, Omega_dot)
         x, _ = self._update(v_s)
         m = self.dyn.m
-        return self.law.output(x[:m], x[m:], Om, Omd)
+        return self.law.output(x[:m], x[m:2 * m], Om, Omd)
 
     def advance(self, t_new: float, v_s, Omega=0.0, Omega_dot=0.0) -> None:
         dt = self._step_length(t_new)
         v_s, Om, Omd = self._sensors(v_s, Omega, Omega_dot)
         x, P = self._update(v_s)
         m = self.dyn.m
-        v = self.law.output(x[:m], x[m:], Om, Omd)
-        self.law.advance(t_new, x[:m], x[m:], Om, Omd)
-        if dt > 0.0:
-            F, G = self.dyn.step_map(Om, Omd, dt)
-            self.x_pred = F @ x + G @ (self.dyn.load(Om, Omd) - self.dyn.quasi_static.K_pea @ v)
-            GQ = G * self.sigma_f**2
-            self.P_pred = F @ P @ F.T + GQ @ G.T
+        v = self.law.output(x[:m], x[m:2 * m], Om, Omd)
+        self.law.advance(t_new, x[:m], x[m:2 * m], Om, Omd)
+        self._predict(x, P, Om, Omd, v, dt, self.law.q_s_prev)  # the law's quasi-static state (module docstring)
         self.t = float(t_new)
         self._post = None
+
+    def observe(self, t_new: float, v_s, Omega, Omega_dot, v_a) -> None:
+        """The filter alone: update with ``v_s`` and predict to ``t_new`` with the voltages ``v_a`` held (not
+        the law's; the law's state does not move). For studies of the estimator under a known input."""
+        dt = self._step_length(t_new)
+        v_s, Om, Omd = self._sensors(v_s, Omega, Omega_dot)
+        v_a = np.asarray(v_a, dtype=float)
+        if v_a.shape != (self.n_channels,) or not np.all(np.isfinite(v_a)):
+            _reject("v_a", v_a, f"a vector of {self.n_channels} finite voltages")
+        x, P = self._update(v_s)
+        self._predict(x, P, Om, Omd, v_a, dt)
+        self.t = float(t_new)
+        self._post = None
+
+    def _predict(self, x, P, Om, Omd, v, dt, q_s=None):
+        """x^-, P^- of the next step from the update (x, P) with v_a = v and the hub held over dt; q_s: the
+        quasi-static state the stiffness error acts on (default: the nominal static state under v)."""
+        if dt <= 0.0:
+            return
+        F, G = self.dyn.step_map(Om, Omd, dt)
+        m = self.dyn.m
+        n2 = 2 * m
+        d = x[n2:]
+        f = self.dyn.load(Om, Omd) - self.dyn.quasi_static.K_pea @ v
+        if q_s is None:
+            q_s = self.dyn.static_state(Om, Omd, f)
+        GB = G @ self._disturbance_map(Om, Omd, q_s)
+        self.x_pred = np.r_[F @ x[:n2] + G @ f + GB @ d, d]
+        Fa = np.block([[F, GB], [np.zeros((N_DIST, n2)), np.eye(N_DIST)]])
+        self.P_pred = Fa @ P @ Fa.T
+        self.P_pred[:n2, :n2] += (G * self.sigma_f**2) @ G.T
 
     def get_state(self) -> dict:
         return copy.deepcopy({"t": self.t, "t0": self.t0, "law": self.law.get_state(), "x_pred": self.x_pred,

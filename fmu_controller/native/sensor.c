@@ -3,19 +3,28 @@
  *
  * Nominal model about q = 0 (model_config.h: M, M^-1, K_pea, H, and the coefficients of K, P, C as polynomials in
  * the run-time U and damping_beta, per piezo_stiffness; harness/packaging/native_controller.py):
- *     M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a,   v_s = H q
- * Per step, with x = [q, qd] (2m), m = 2n:
+ *     M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a + B d,   v_s = H q
+ * with the disturbance states d = [alpha_axial, alpha_speed, alpha_euler, kappa] (constant relative model errors):
+ *     B d = alpha_axial P_axial + alpha_speed (P0 + Om P1 + Om^2 P2)_lateral + alpha_euler (Omd P3)_lateral
+ *           - kappa K_el q_s,      K_el = the U^0 term of K0 (QS_K[s][0][0]), the elastic stiffness, and
+ *                                  q_s the default law's quasi-static state of this step (FFEval q_s)
+ * Per step, with z = [q, qd, d] (2m + 4), m = 2n:
  *     update:  S = H' P^- H'^T + diag(sigma_s^2 + (sigma_rel v_s)^2),  K = (S^-1 H' P^-)^T,
- *              x = x^- + K (v_s - H' x^-),  P = sym(P^- - K H' P^-)
- *     law:     v_a = the default law on (q, qd) = x
- *     predict: (F, G) of one Newmark step (average acceleration) of length h with the hub and v_a held, computed
- *              here because they depend on Omega(t), Omega_dot(t), U, damping_beta;
- *              x^- = F x + G (P - K_pea v_a),  P^- = F P F^T + sigma_f^2 G G^T
- * The initial covariance uses sigma_q0 = 1e-8 m (observer.py's default; not a parameter of the Python FMU either).
+ *              z = z^- + K (v_s - H' z^-), d projected on [-D_MAX, D_MAX],  P = sym(P^- - K H' P^-)
+ *     law:     v_a = the default law on (q, qd)
+ *     predict: (F, G) of one Newmark step (average acceleration) of length h with the hub, v_a and B d held,
+ *              computed here because they depend on Omega(t), Omega_dot(t), U, damping_beta;
+ *              [q, qd]^- = F [q, qd] + G (P - K_pea v_a) + G B d,  d^- = d,
+ *              P^- = Fa P Fa^T + sigma_f^2 [G G^T, 0; 0, 0],  Fa = [[F, G B], [0, I]]
+ * The initial covariance uses sigma_q0 = 1e-8 m (observer.py's default; not a parameter of the Python FMU either)
+ * and sigma_load^2 (the three alphas), sigma_stiffness^2 (kappa).
  */
 #include "feedforward.h"
 
-#define NX (2 * NDOF)
+#define NQ (2 * NDOF)    /* q, qd */
+#define ND 4             /* disturbance states: alpha_axial, alpha_speed, alpha_euler, kappa (observer.py N_DIST) */
+#define NX (NQ + ND)
+#define D_MAX 0.5        /* range of the disturbance states (observer.py D_MAX) */
 #define SIGMA_Q0 1e-8
 
 typedef struct {
@@ -31,6 +40,9 @@ static void reset(Core* s, const double* values, double t0)
     for (int i = 0; i < NX * NX; i++) s->P_pred[i] = 0.0;
     double a = SIGMA_Q0 * SIGMA_Q0, b = (SIGMA_Q0 / 0.1) * (SIGMA_Q0 / 0.1);
     for (int i = 0; i < NDOF; i++) s->P_pred[i * NX + i] = a, s->P_pred[(NDOF + i) * NX + NDOF + i] = b;
+    double sl = values[VR_sigma_load], sk = values[VR_sigma_stiffness];
+    for (int k = 0; k < ND - 1; k++) s->P_pred[(NQ + k) * NX + NQ + k] = sl * sl;
+    s->P_pred[(NQ + ND - 1) * NX + NQ + ND - 1] = sk * sk;
 }
 
 /* C = A B (A: n x k, B: k x r, row-major; C distinct from A and B) */
@@ -75,6 +87,7 @@ static int update(const Core* s, const double* values, double* x, double* P)
         double v = 0.0;
         for (int c = 0; c < N_CHANNELS; c++) v += Kt[c * NX + i] * r[c];
         x[i] = s->x_pred[i] + v;
+        if (i >= NQ) x[i] = fmin(fmax(x[i], -D_MAX), D_MAX); /* projection on the modelled range (observer.py) */
     }
     double Q[NX * NX];
     for (int i = 0; i < NX; i++)
@@ -131,10 +144,10 @@ static int step_map(const double* values, double Om, double Omd, double h, doubl
         for (int b = 0; b < NDOF; b++) {
             int k = a * NDOF + b;
             double I = a == b ? 1.0 : 0.0, sx = A0x[k] + A1x[k], sv = A0v[k] + A1v[k], sf = Mi[k] + A1f[k];
-            F[a * NX + b] = I + 0.25 * h * h * sx;
-            F[a * NX + NDOF + b] = h * I + 0.25 * h * h * sv;
-            F[(NDOF + a) * NX + b] = 0.5 * h * sx;
-            F[(NDOF + a) * NX + NDOF + b] = I + 0.5 * h * sv;
+            F[a * NQ + b] = I + 0.25 * h * h * sx;
+            F[a * NQ + NDOF + b] = h * I + 0.25 * h * h * sv;
+            F[(NDOF + a) * NQ + b] = 0.5 * h * sx;
+            F[(NDOF + a) * NQ + NDOF + b] = I + 0.5 * h * sv;
             G[a * NDOF + b] = 0.25 * h * h * sf;
             G[(NDOF + a) * NDOF + b] = 0.5 * h * sf;
         }
@@ -165,28 +178,48 @@ static int step(void* core, const double* values, double t, double h, char* msg)
         return singular(msg, "quasi-static stiffness K(Omega, Omega_dot)");
     double dt = t_new - s->t;
     if (dt > 0.0) {
-        double F[NX * NX], G[NX * NDOF];
+        double F[NQ * NQ], G[NQ * NDOF], B[NDOF * ND], GB[NQ * ND], Fa[NX * NX];
         double load[NDOF], f[NDOF], FP[NX * NX];
         if (step_map(values, Om, Omd, dt, F, G, load)) return singular(msg, "Newmark matrix");
         int st = ff_stiff(values);
+        double U = values[VR_U];
         for (int a = 0; a < NDOF; a++) {
-            double v = 0.0;
+            double v = 0.0, p[4], kq = 0.0;
             for (int c = 0; c < N_CHANNELS; c++) v += QS_KPEA[st][a][c] * e.v[c];
             f[a] = load[a] - v;
+            /* the disturbances' generalised force B d (observer.py _disturbance_map): q = [q1 axial, q2 lateral];
+             * the hub-speed and Euler terms of the load P, and -K_el q_s with K_el the U^0 term of K0 and q_s the
+             * law's quasi-static state */
+            for (int i = 0; i < 4; i++) p[i] = QS_P[st][0][i][a] + U * QS_P[st][1][i][a] + U * U * QS_P[st][2][i][a];
+            double speed = p[0] + Om * p[1] + (Om * Om) * p[2], euler = Omd * p[3];
+            for (int b = 0; b < NDOF; b++) kq += QS_K[st][0][0][a][b] * e.q_s[b];
+            B[a * ND] = a < N_MODES ? speed + euler : 0.0;
+            B[a * ND + 1] = a < N_MODES ? 0.0 : speed;
+            B[a * ND + 2] = a < N_MODES ? 0.0 : euler;
+            B[a * ND + 3] = -kq;
         }
-        for (int i = 0; i < NX; i++) {
-            double v = 0.0, w = 0.0;
-            for (int j = 0; j < NX; j++) v += F[i * NX + j] * x[j];
+        matmul(G, B, GB, NQ, NDOF, ND);
+        const double* d = x + NQ;
+        for (int i = 0; i < NQ; i++) {
+            double v = 0.0, w = 0.0, u = 0.0;
+            for (int j = 0; j < NQ; j++) v += F[i * NQ + j] * x[j];
             for (int j = 0; j < NDOF; j++) w += G[i * NDOF + j] * f[j];
-            s->x_pred[i] = v + w;
+            for (int k = 0; k < ND; k++) u += GB[i * ND + k] * d[k];
+            s->x_pred[i] = v + w + u;
         }
+        for (int k = 0; k < ND; k++) s->x_pred[NQ + k] = d[k];
+        /* Fa = [[F, G B], [0, I]] */
+        for (int i = 0; i < NX; i++)
+            for (int j = 0; j < NX; j++)
+                Fa[i * NX + j] = i < NQ ? (j < NQ ? F[i * NQ + j] : GB[i * ND + j - NQ]) : (i == j ? 1.0 : 0.0);
         double sf2 = values[VR_sigma_f] * values[VR_sigma_f];
-        matmul(F, P, FP, NX, NX, NX);
+        matmul(Fa, P, FP, NX, NX, NX);
         for (int i = 0; i < NX; i++)
             for (int j = 0; j < NX; j++) {
                 double v = 0.0, w = 0.0;
-                for (int l = 0; l < NX; l++) v += FP[i * NX + l] * F[j * NX + l];
-                for (int l = 0; l < NDOF; l++) w += (G[i * NDOF + l] * sf2) * G[j * NDOF + l];
+                for (int l = 0; l < NX; l++) v += FP[i * NX + l] * Fa[j * NX + l];
+                if (i < NQ && j < NQ)
+                    for (int l = 0; l < NDOF; l++) w += (G[i * NDOF + l] * sf2) * G[j * NDOF + l];
                 s->P_pred[i * NX + j] = v + w;
             }
     }
