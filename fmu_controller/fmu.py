@@ -368,8 +368,8 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
                    "default law of AdaptiveRobustController (feedforward of the hub motion, integral action, voltage "
                    "budget, the seed's adaptive-robust feedback) acts on the estimate. Assumed sensor noise: standard "
                    "deviation sqrt(sigma_s^2 + (sigma_rel v_s)^2) per channel; assumed model error: constant "
-                   "relative errors of the hub loads (prior sigma_load) and of the elastic stiffness (prior "
-                   "sigma_stiffness), estimated as disturbance states. It does not read the plant's "
+                   "relative errors of the fluid density, the tip mass and the elastic stiffness (priors "
+                   "sigma_rho_fluid, sigma_m_tip, sigma_stiffness), estimated as disturbance states. It does not read the plant's "
                    "generalised coordinates and does not depend on the plant's basis")
     nominal = STATIC_PARAMETERS + ("damping_beta",)
     reads_coordinates = False  # its own model's basis (``basis``) is internal: any plant basis and n will do
@@ -408,8 +408,10 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
                 ("sigma_rel", 0.01, False, "Assumed sensor noise relative to the signal (standard deviation / |v_s|)"),
                 ("sigma_f", 1.0, False, "Assumed process noise: standard deviation of an unmodelled generalised force "
                                         "per coordinate (N)"),
-                ("sigma_load", 0.2, False, "Assumed model error: prior standard deviation of the relative error of the "
-                                           "nominal hub load, axial and lateral (disturbance states)"),
+                ("sigma_rho_fluid", 0.2, False, "Assumed model error: prior standard deviation of the relative error "
+                                                "of the fluid density (disturbance state)"),
+                ("sigma_m_tip", 0.5, False, "Assumed model error: prior standard deviation of the relative error of "
+                                            "the tip mass (disturbance state)"),
                 ("sigma_stiffness", 0.1, False, "Assumed model error: prior standard deviation of the relative error "
                                                 "of the elastic stiffness (EI; disturbance state)")):
             port = Port(name, "Real", "parameter", "fixed", initial="exact", unit="V" if name == "sigma_s" else
@@ -434,4 +436,5 @@ class SensorControllerSlave(AdaptiveRobustControllerSlave):
             eps_min=v["eps_min"], slew=v["slew"])
         return SensorBasedLaw(NominalDynamics(model), law, sigma_s=v["sigma_s"], sigma_rel=v["sigma_rel"],
                               sigma_f=v["sigma_f"],
-                              sigma_load=v["sigma_load"], sigma_stiffness=v["sigma_stiffness"])
+                              sigma_rho_fluid=v["sigma_rho_fluid"], sigma_m_tip=v["sigma_m_tip"],
+                              sigma_stiffness=v["sigma_stiffness"])

@@ -8,51 +8,53 @@ Inputs per communication step: the sensor voltages ``v_s`` (N channels, V) and t
 depend on the plant's basis or its number of modes: any plant that gives the sensor voltages of the same
 layers can be controlled.
 
-Nominal model, linearised about q = 0 (exact in the hub motion, as ``robust.QuasiStaticModel``), with four
-disturbance states d = [alpha_ax, alpha_sp, alpha_eu, kappa], constant relative errors of the model::
+Nominal model, linearised about q = 0 (exact in the hub motion, as ``robust.QuasiStaticModel``), with three
+disturbance states d = [delta_rho, delta_m, kappa], constant relative errors of the model's uncertain
+parameters (fluid density, tip mass, elastic stiffness)::
 
-    M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a + B(Om, Omd, q) d,   C(Om) = C0 + Om C1
-    B d = alpha_ax P_ax(Om, Omd)                  the axial hub load (centrifugal; all axial rows of P)
-        + alpha_sp (P0 + Om P1 + Om^2 P2)_lat     the lateral load of the hub speed (Coriolis of the flow)
-        + alpha_eu (Omd P3)_lat                   the lateral Euler load of the spin-up
-        - kappa K_el q_s                          an error of the elastic stiffness (EI, EA): K_el = K0 at U = 0,
-                                                  q_s the default law's quasi-static state of the step
+    M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a + B(Om, Omd, q_s) d,   C(Om) = C0 + Om C1
+    B d = delta_rho P_rho(Om, Omd) + delta_m P_m(Om, Omd) - kappa K_el q_s
+    P_x = x dP/dx (the hub load's change per relative change of x = rho_fluid, m_tip; P is linear in both, so a
+          central difference of the nominal model is exact to round-off): the fluid's Coriolis, centrifugal and Euler loads,
+          the tip mass's centrifugal and Euler loads; four hub terms each, like P
+    K_el = K0 at U = 0 (the elastic stiffness: EI and EA), q_s = the default law's quasi-static state of the step
     v_s = H q,  H = K_pea^T / C_p                 (seed Eq. 15, open-circuit layers)
 
-Why these: the plant's uncertain parameters (EI, rho_fluid, m_tip, damping) change the hub loads (fluid mass:
-Coriolis and centrifugal; tip mass: Euler and centrifugal) and the stiffness; a filter without disturbance
-states attributes such a constant mismatch to whatever its gain favours, and the integral action then drives
-the *estimated* tip to zero, not the real one (EI -10 % in seed-appendix: the estimate 51 % of the lag off,
-docs/control.md). With them, a constant error the two layers can see is estimated and the steady estimate is
-unbiased. Limit (docs/control.md): the two layers give one bending and one axial signal; in the seed layout
-(short patch, actuator and sensor collocated) 90 % of the bending signal is the actuator's own curvature, so a
-load error (alpha_sp) and a stiffness error (kappa) look alike there, and the priors decide between them.
+Why these: the plant's uncertain parameters change the hub loads and the stiffness; a filter without
+disturbance states attributes such a constant mismatch to whatever its gain favours, and the integral action
+then drives the *estimated* tip to zero, not the real one (EI -10 % in seed-appendix: the estimate 51 % of the
+lag off, docs/control.md). The two layers give one bending and one axial signal. Parametrised by the physical
+parameters, the disturbances tie the axial signal (centrifugal: fluid and tip mass) to the lateral load
+(Coriolis: fluid), which in the seed layout is what makes the fluid density visible: there 90 % of the
+bending signal is the actuator's own curvature, so from the bending signal alone a load error and a
+stiffness error look alike (generic load-scale states gave 12 % of the lag left for rho_fluid +20 %; these
+give 1 %). kappa acts on q_s, a smooth, known regressor: on the estimate q, the sensor noise that the feedback
+puts into both the regressor and the measurement biased kappa (1 % noise: -0.1 within 2 s on the nominal plant).
 
 Discretisation: one Newmark step (average acceleration) of length h with v_a, B d and the hub held, the
 integrator the plant uses, so the nominal filter model is the plant's own discrete map when the parameters
-agree. Kalman filter on z = [q, qd, d] (2m + 2m + 4), per step::
+agree. Kalman filter on z = [q, qd, d] (m + m + 3), per step::
 
     update at t_k:   K_k = P^- H'^T (H' P^- H'^T + R)^-1,  z = z^- + K_k (v_s - H' z^-),  P = (I - K_k H') P^-
-                     d projected on [-D_MAX, D_MAX] (D_MAX = 0.5: errors beyond 50 % are not modelled)
+                     d projected on [-D_RANGE, D_RANGE] (100 %, 100 %, 50 %: larger errors are not modelled)
     law:             v_a = law.output(q, qd, Om, Omd)        (the default law, fmu_controller/robust.py)
     predict:         [q, qd]^- = F [q, qd] + G (P - K_pea v_a) + G B(q) d,  d^- = d
                      P^- = Fa P Fa^T + G Q G^T,  Fa = [[F, G B], [0, I]]
 
-with H' = [H, 0, 0]. The stiffness error acts on q_s, not on the estimate q: a smooth, known regressor (with
-the estimate, or the static state under the applied voltage, the sensor noise that the feedback puts into both
-biases kappa: with 1 % noise it ran to -0.1 in 2 s on the nominal plant). Assumed noise and model error (parameters): sensor noise of standard deviation
+with H' = [H, 0, 0]. Assumed noise and model error (parameters): sensor noise of standard deviation
 sqrt(sigma_s^2 + (sigma_rel v_s)^2) on each channel, white at the communication step (defaults sigma_s =
 1e-3 V, sigma_rel = 0.01: 1 % of the signal; the layers read ~1 V with stiff layers, ~2 kV open-circuit in
 seed-appendix); process noise ``sigma_f`` (N, standard deviation of an unmodelled generalised force per
 coordinate, white, held over a step; default 1 N, which makes the filter follow the sensors closely); the
-disturbances constant (no process noise) with prior standard deviations ``sigma_load`` (the three alphas,
-default 0.2) and ``sigma_stiffness`` (kappa, default 0.1), independent, zero mean; sigma_load = sigma_stiffness = 0
-gives the plain filter on [q, qd]. The initial state is the rest, z = 0, with covariance
-``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2, sigma_load^2 (3), sigma_stiffness^2)`` (default sigma_q0 =
+disturbances constant (no process noise) with prior standard deviations ``sigma_rho_fluid`` (default 0.2),
+``sigma_m_tip`` (0.5) and ``sigma_stiffness`` (kappa, 0.1), independent, zero mean; all three 0 give the plain
+filter on [q, qd]. A plant whose other parameters are off (damping, geometry, the piezo data) is not in this
+model: its mismatch goes to these three. The initial state is the rest, z = 0, with covariance
+``P0 = diag(sigma_q0^2, ..., (sigma_q0 / 0.1 s)^2, sigma_rho_fluid^2, sigma_m_tip^2, sigma_stiffness^2)`` (default sigma_q0 =
 1e-8 m: the pipe starts at rest).
 
-State: the law's state, z (4n + 4), P (4n + 4 square), the hub values of the last step. The time-varying filter
-costs a handful of (4n + 4 square) products per step.
+State: the law's state, z (4n + 3), P (4n + 3 square), the hub values of the last step. The time-varying filter
+costs a handful of (4n + 3 square) products per step.
 """
 from __future__ import annotations
 
@@ -66,9 +68,9 @@ from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel
 
 __all__ = ["NominalDynamics", "SensorBasedLaw"]
 
-N_DIST = 4  # disturbance states: relative errors of the axial load, the lateral hub-speed load, the lateral Euler
-            # load and the elastic stiffness (module docstring)
-D_MAX = 0.5  # their range: each estimate is projected on [-D_MAX, D_MAX] after the update
+UNCERTAIN = ("rho_fluid", "m_tip")  # the parameters whose relative errors are disturbance states, with kappa
+N_DIST = len(UNCERTAIN) + 1
+D_RANGE = np.array([1.0, 1.0, 0.5])  # each estimate is projected on [-D_RANGE, D_RANGE] after the update
 
 
 class NominalDynamics:
@@ -88,6 +90,18 @@ class NominalDynamics:
         self.m = m
         # the elastic (structural) stiffness: K at rest without flow (the U^0 term of K0)
         self.K_el = QuasiStaticModel.from_model(type(model)(model.params.replace(U=0.0), model.n, model.basis)).K[0]
+        # dP / (relative change of each uncertain parameter), the four hub terms (4, m) each (P is linear in them)
+        self.P_par = np.array([self._load_sensitivity(model, name) for name in UNCERTAIN])
+
+    @staticmethod
+    def _load_sensitivity(model, name):
+        p = model.params
+        x = getattr(p, name)
+        if x == 0.0:
+            return np.zeros((4, model.ndof))
+        P = [QuasiStaticModel.from_model(type(model)(p.replace(**{name: x * f}), model.n, model.basis)).P
+             for f in (1.01, 0.99)]
+        return (P[0] - P[1]) / 0.02
         self.basis, self.n = model.basis, model.n
 
     def step_map(self, Om, Omd, h):
@@ -131,7 +145,7 @@ class SensorBasedLaw(ControlLaw):
     needs_sensors = True
 
     def __init__(self, dynamics: NominalDynamics, law: FeedforwardAdaptiveRobustLaw, sigma_s=1e-3, sigma_rel=0.01,
-                 sigma_f=1.0, sigma_q0=1e-8, h=1e-3, sigma_load=0.2, sigma_stiffness=0.1):
+                 sigma_f=1.0, sigma_q0=1e-8, h=1e-3, sigma_rho_fluid=0.2, sigma_m_tip=0.5, sigma_stiffness=0.1):
         if not isinstance(dynamics, NominalDynamics):
             _reject("dynamics", dynamics, "a NominalDynamics")
         if not isinstance(law, FeedforwardAdaptiveRobustLaw) or law.ndof != dynamics.m:
@@ -144,11 +158,11 @@ class SensorBasedLaw(ControlLaw):
         self.sigma_f = _positive_scalar("sigma_f", sigma_f, allow_zero=True)
         self.sigma_q0 = _positive_scalar("sigma_q0", sigma_q0)
         self.h = _positive_scalar("h", h)
-        self.sigma_load = _positive_scalar("sigma_load", sigma_load, allow_zero=True)
+        self.sigma_rho_fluid = _positive_scalar("sigma_rho_fluid", sigma_rho_fluid, allow_zero=True)
+        self.sigma_m_tip = _positive_scalar("sigma_m_tip", sigma_m_tip, allow_zero=True)
         self.sigma_stiffness = _positive_scalar("sigma_stiffness", sigma_stiffness, allow_zero=True)
         m = dynamics.m
         self.Hx = np.hstack([dynamics.H, np.zeros_like(dynamics.H), np.zeros((dynamics.H.shape[0], N_DIST))])
-        self._axial = np.r_[np.ones(dynamics.n), np.zeros(m - dynamics.n)]  # q = [q1 (axial), q2 (lateral)]
         self.reset(0.0)
 
     def reset(self, t0: float = 0.0) -> None:
@@ -157,22 +171,20 @@ class SensorBasedLaw(ControlLaw):
         self.law.reset(t0)
         self.x_pred = np.zeros(2 * m + N_DIST)
         self.P_pred = np.diag(np.r_[np.full(m, self.sigma_q0**2), np.full(m, (self.sigma_q0 / 0.1) ** 2),
-                                    np.full(N_DIST - 1, self.sigma_load**2), self.sigma_stiffness**2])
+                                    self.sigma_rho_fluid**2, self.sigma_m_tip**2, self.sigma_stiffness**2])
         self._post = None  # (key, x, P) of the update at the current time
 
     def disturbance(self, v_s, Omega=0.0, Omega_dot=0.0):
-        """(alpha_axial, alpha_speed, alpha_euler, kappa): the estimated relative model errors (module docstring)."""
+        """(delta_rho_fluid, delta_m_tip, kappa): the estimated relative model errors (module docstring)."""
         v_s, _, _ = self._sensors(v_s, Omega, Omega_dot)
         return self._update(v_s)[0][2 * self.dyn.m:].copy()
 
     def _disturbance_map(self, Om, Omd, q_s):
         """B (m x 4): the generalised force B d of the disturbance states (module docstring; q_s: the nominal
         static state under the applied voltage)."""
-        P = self.dyn.quasi_static.P
-        a = self._axial
-        speed = P[0] + Om * P[1] + (Om * Om) * P[2]
-        euler = Omd * P[3]
-        return np.column_stack([(speed + euler) * a, speed * (1.0 - a), euler * (1.0 - a), -(self.dyn.K_el @ q_s)])
+        Pp = self.dyn.P_par
+        cols = [Pp[k, 0] + Om * Pp[k, 1] + (Om * Om) * Pp[k, 2] + Omd * Pp[k, 3] for k in range(len(UNCERTAIN))]
+        return np.column_stack(cols + [-(self.dyn.K_el @ q_s)])
 
     def _sensors(self, v_s, Omega, Omega_dot):
         v_s = np.asarray(v_s, dtype=float)
@@ -192,7 +204,7 @@ class SensorBasedLaw(ControlLaw):
         K = np.linalg.solve(S, Hx @ P).T
         x = self.x_pred + K @ (v_s - Hx @ self.x_pred)
         n2 = 2 * self.dyn.m
-        x[n2:] = np.minimum(np.maximum(x[n2:], -D_MAX), D_MAX)  # projection on the modelled range of the errors
+        x[n2:] = np.minimum(np.maximum(x[n2:], -D_RANGE), D_RANGE)  # projection on the modelled range of the errors
         P = P - K @ Hx @ P
         self._post = (key, x, 0.5 * (P + P.T))
         return x, self._post[2]

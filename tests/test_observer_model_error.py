@@ -6,12 +6,9 @@ every step), under the nominal feedforward voltage; the filter keeps the nominal
 voltages of that equilibrium, the hub motion and the voltage. At the end the estimated tip deflection is compared
 with the true one, relative to the true passive lag.
 
-With the disturbance states (the default) the estimate is unbiased for the errors the two layers can tell apart:
-an EI error in the seed patch layout (the filter finds kappa = -0.108; 2 % of the lag left) and a fluid-density
-error with full-length layers (it finds the +20 % of the Coriolis load; 0.5 % left). The filter without them
-(sigma_load = sigma_stiffness = 0, the filter before issue 12's section 3) attributes the mismatch to the wrong
-states: off by 51 % of the lag for the EI error, 1.9 % for the density error. (A fluid-density error in the seed
-layout is not in this list: there the two layers cannot tell it from a stiffness error, docs/control.md.)
+With the disturbance states (the default: relative errors of rho_fluid, m_tip and the elastic stiffness) the
+steady estimate is unbiased to a few % of the lag where the filter without them (sigma_* = 0, the filter before
+issue 12's section 3) attributes the mismatch to the wrong states and is off by up to 76 % of it.
 """
 from __future__ import annotations
 
@@ -21,7 +18,7 @@ import numpy as np
 import pytest
 
 from fmu_controller.laws import ControlLawError, default_law_gains
-from fmu_controller.observer import D_MAX, NominalDynamics, SensorBasedLaw
+from fmu_controller.observer import D_RANGE, NominalDynamics, SensorBasedLaw
 from fmu_controller.robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel
 from fmu_plant import PipeModel, PlantParameters
 
@@ -60,36 +57,38 @@ def _steady_estimate(layout, errors, t_up=8.0, t_end=10.0, **kw):
     return nm.tip_lateral(f.estimate(v_s, Om, Omd)[0]), pm.tip_lateral(q), y_P_true, f.disturbance(v_s, Om, Omd)
 
 
-def test_stiffness_error_seed_layout_estimate_is_unbiased_and_the_old_filter_is_not():
-    """EI -10 %, seed patch (0.4-0.6 m), no layer stiffness: the elastic stiffness is the pipe's, kappa = -0.1."""
-    est, true, lag, d = _steady_estimate("seed", {"EI": 0.9})
-    assert abs(est - true) <= 0.03 * abs(lag), (est, true, lag)
-    assert d[3] == pytest.approx(-0.1, abs=0.02)  # -0.108: the flow's stiffness is not scaled by EI
-    old, true, lag, _ = _steady_estimate("seed", {"EI": 0.9}, sigma_load=0.0, sigma_stiffness=0.0)
-    assert abs(old - true) >= 0.3 * abs(lag), (old, true, lag)
+PLAIN = dict(sigma_rho_fluid=0.0, sigma_m_tip=0.0, sigma_stiffness=0.0)
 
 
-def test_fluid_density_error_full_length_layers_estimate_is_unbiased():
-    """rho_fluid +20 %, full-length layers: the Coriolis load (proportional to the fluid mass) is 20 % larger."""
-    est, true, lag, d = _steady_estimate("layers-1m", {"rho_fluid": 1.2})
-    assert abs(est - true) <= 0.01 * abs(lag), (est, true, lag)  # 0.5 %
-    assert d[1] == pytest.approx(0.2, abs=0.02)
-    old, true, lag, _ = _steady_estimate("layers-1m", {"rho_fluid": 1.2}, sigma_load=0.0, sigma_stiffness=0.0)
-    assert abs(old - true) >= 0.015 * abs(lag), (old, est, true, lag)  # 1.9 %
+@pytest.mark.parametrize("layout, errors, new, old, which, value", [
+    ("seed", {"EI": 0.9}, 0.02, 0.4, 2, -0.1),  # measured: 0.3 %, 51 %; kappa -0.111 (the flow's stiffness is not EI's)
+    ("seed", {"rho_fluid": 1.2}, 0.03, 0.05, 0, 0.2),  # 1.1 %, 7.7 %; delta_rho 0.184
+    ("seed", {"rho_fluid": 0.8, "EI": 1.1}, 0.06, 0.5, 2, 0.1),  # 3.5 %, 76 %; kappa 0.088, delta_rho -0.154
+    ("layers-1m", {"rho_fluid": 1.2}, 0.01, 0.015, 0, 0.2),  # 0.1 %, 1.9 %
+])
+def test_steady_estimate_under_a_constant_model_error_is_the_true_tip(layout, errors, new, old, which, value):
+    """|estimated - true tip| <= new x lag with the disturbance states, >= old x lag without them; the disturbance
+    estimate of the error is within 0.04 of its true value."""
+    est, true, lag, d = _steady_estimate(layout, errors)
+    assert abs(est - true) <= new * abs(lag), (est, true, lag, d)
+    assert d[which] == pytest.approx(value, abs=0.04), d
+    plain, true, lag, _ = _steady_estimate(layout, errors, **PLAIN)
+    assert abs(plain - true) >= old * abs(lag), (plain, true, lag)
 
 
 def test_nominal_plant_gives_small_disturbances_and_the_true_tip():
     """The nominal plant: what is left is the quasi-static truth against the filter's dynamic model (the spin-up's
-    small dynamic lag, which the quasi-static plant does not have), 0.4 % of the lag."""
+    small dynamic lag, which the quasi-static plant does not have): 0.7 % of the lag, and delta_m_tip (the widest
+    prior) takes -0.03 of it."""
     est, true, lag, d = _steady_estimate("seed", {})
     assert abs(est - true) <= 0.01 * abs(lag)
-    assert np.abs(d).max() <= 0.01
+    assert np.abs(d).max() <= 0.05
 
 
 def test_without_disturbance_priors_the_filter_is_the_plain_one():
-    """sigma_load = sigma_stiffness = 0: the disturbance states stay 0 and the estimate is the 4n-state filter's."""
+    """sigma_* = 0: the disturbance states stay 0 and the estimate is the 4n-state filter's."""
     model = PipeModel(PlantParameters(omega=1.0, U=0.5, piezo_stiffness=False), 3)
-    f = _filter(model, "seed", sigma_load=0.0, sigma_stiffness=0.0)
+    f = _filter(model, "seed", **PLAIN)
     f.reset(0.0)
     for k in range(50):
         v_s = [100.0 * math.sin(0.1 * k), -90.0 * math.sin(0.1 * k)]
@@ -104,8 +103,8 @@ def test_disturbance_estimates_stay_in_their_range_and_bad_priors_name_the_varia
     for k in range(100):  # sensor voltages no plant gives: the estimates run to the edge of their range
         t = k * H
         f.advance(t + H, [4e3 * math.sin(30.0 * t), -2.5e3 * math.cos(17.0 * t)], 0.8 * t, 0.8)
-    assert np.abs(f.disturbance([0.0, 0.0], 0.8 * 100 * H, 0.8)).max() <= D_MAX
+    assert np.all(np.abs(f.disturbance([0.0, 0.0], 0.8 * 100 * H, 0.8)) <= D_RANGE)
     with pytest.raises(ControlLawError, match="sigma_stiffness"):
         _filter(model, "seed", sigma_stiffness=-0.1)
-    with pytest.raises(ControlLawError, match="sigma_load"):
-        _filter(model, "seed", sigma_load=math.nan)
+    with pytest.raises(ControlLawError, match="sigma_m_tip"):
+        _filter(model, "seed", sigma_m_tip=math.nan)

@@ -4,27 +4,28 @@
  * Nominal model about q = 0 (model_config.h: M, M^-1, K_pea, H, and the coefficients of K, P, C as polynomials in
  * the run-time U and damping_beta, per piezo_stiffness; harness/packaging/native_controller.py):
  *     M qdd + C(Om) qd + K(Om, Omd) q = P(Om, Omd) - K_pea v_a + B d,   v_s = H q
- * with the disturbance states d = [alpha_axial, alpha_speed, alpha_euler, kappa] (constant relative model errors):
- *     B d = alpha_axial P_axial + alpha_speed (P0 + Om P1 + Om^2 P2)_lateral + alpha_euler (Omd P3)_lateral
- *           - kappa K_el q_s,      K_el = the U^0 term of K0 (QS_K[s][0][0]), the elastic stiffness, and
- *                                  q_s the default law's quasi-static state of this step (FFEval q_s)
- * Per step, with z = [q, qd, d] (2m + 4), m = 2n:
+ * with the disturbance states d = [delta_rho_fluid, delta_m_tip, kappa] (constant relative model errors):
+ *     B d = delta_rho_fluid P_rho(Om, Omd) + delta_m_tip P_mtip(Om, Omd) - kappa K_el q_s
+ *     P_par(Om, Omd) = P_par0 + Om P_par1 + Om^2 P_par2 + Omd P_par3   (OB_PPAR, polynomial in U)
+ *     K_el = the U^0 term of K0 (QS_K[s][0][0]), the elastic stiffness, and q_s the default law's quasi-static
+ *     state of this step (FFEval q_s)
+ * Per step, with z = [q, qd, d] (2m + 3), m = 2n:
  *     update:  S = H' P^- H'^T + diag(sigma_s^2 + (sigma_rel v_s)^2),  K = (S^-1 H' P^-)^T,
- *              z = z^- + K (v_s - H' z^-), d projected on [-D_MAX, D_MAX],  P = sym(P^- - K H' P^-)
+ *              z = z^- + K (v_s - H' z^-), d projected on [-D_RANGE, D_RANGE],  P = sym(P^- - K H' P^-)
  *     law:     v_a = the default law on (q, qd)
  *     predict: (F, G) of one Newmark step (average acceleration) of length h with the hub, v_a and B d held,
  *              computed here because they depend on Omega(t), Omega_dot(t), U, damping_beta;
  *              [q, qd]^- = F [q, qd] + G (P - K_pea v_a) + G B d,  d^- = d,
  *              P^- = Fa P Fa^T + sigma_f^2 [G G^T, 0; 0, 0],  Fa = [[F, G B], [0, I]]
  * The initial covariance uses sigma_q0 = 1e-8 m (observer.py's default; not a parameter of the Python FMU either)
- * and sigma_load^2 (the three alphas), sigma_stiffness^2 (kappa).
+ * and sigma_rho_fluid^2, sigma_m_tip^2, sigma_stiffness^2 (the disturbances).
  */
 #include "feedforward.h"
 
 #define NQ (2 * NDOF)    /* q, qd */
-#define ND 4             /* disturbance states: alpha_axial, alpha_speed, alpha_euler, kappa (observer.py N_DIST) */
+#define ND 3             /* disturbance states: delta_rho_fluid, delta_m_tip, kappa (observer.py N_DIST) */
 #define NX (NQ + ND)
-#define D_MAX 0.5        /* range of the disturbance states (observer.py D_MAX) */
+static const double D_RANGE[ND] = {1.0, 1.0, 0.5}; /* range of the disturbance states (observer.py D_RANGE) */
 #define SIGMA_Q0 1e-8
 
 typedef struct {
@@ -40,9 +41,8 @@ static void reset(Core* s, const double* values, double t0)
     for (int i = 0; i < NX * NX; i++) s->P_pred[i] = 0.0;
     double a = SIGMA_Q0 * SIGMA_Q0, b = (SIGMA_Q0 / 0.1) * (SIGMA_Q0 / 0.1);
     for (int i = 0; i < NDOF; i++) s->P_pred[i * NX + i] = a, s->P_pred[(NDOF + i) * NX + NDOF + i] = b;
-    double sl = values[VR_sigma_load], sk = values[VR_sigma_stiffness];
-    for (int k = 0; k < ND - 1; k++) s->P_pred[(NQ + k) * NX + NQ + k] = sl * sl;
-    s->P_pred[(NQ + ND - 1) * NX + NQ + ND - 1] = sk * sk;
+    double sd[ND] = {values[VR_sigma_rho_fluid], values[VR_sigma_m_tip], values[VR_sigma_stiffness]};
+    for (int k = 0; k < ND; k++) s->P_pred[(NQ + k) * NX + NQ + k] = sd[k] * sd[k];
 }
 
 /* C = A B (A: n x k, B: k x r, row-major; C distinct from A and B) */
@@ -87,7 +87,7 @@ static int update(const Core* s, const double* values, double* x, double* P)
         double v = 0.0;
         for (int c = 0; c < N_CHANNELS; c++) v += Kt[c * NX + i] * r[c];
         x[i] = s->x_pred[i] + v;
-        if (i >= NQ) x[i] = fmin(fmax(x[i], -D_MAX), D_MAX); /* projection on the modelled range (observer.py) */
+        if (i >= NQ) x[i] = fmin(fmax(x[i], -D_RANGE[i - NQ]), D_RANGE[i - NQ]); /* projection (observer.py) */
     }
     double Q[NX * NX];
     for (int i = 0; i < NX; i++)
@@ -187,16 +187,16 @@ static int step(void* core, const double* values, double t, double h, char* msg)
             double v = 0.0, p[4], kq = 0.0;
             for (int c = 0; c < N_CHANNELS; c++) v += QS_KPEA[st][a][c] * e.v[c];
             f[a] = load[a] - v;
-            /* the disturbances' generalised force B d (observer.py _disturbance_map): q = [q1 axial, q2 lateral];
-             * the hub-speed and Euler terms of the load P, and -K_el q_s with K_el the U^0 term of K0 and q_s the
-             * law's quasi-static state */
-            for (int i = 0; i < 4; i++) p[i] = QS_P[st][0][i][a] + U * QS_P[st][1][i][a] + U * U * QS_P[st][2][i][a];
-            double speed = p[0] + Om * p[1] + (Om * Om) * p[2], euler = Omd * p[3];
+            /* the disturbances' generalised force B d (observer.py _disturbance_map): the load's sensitivities to
+             * the uncertain parameters, and -K_el q_s with K_el the U^0 term of K0 and q_s the law's quasi-static
+             * state */
+            for (int k = 0; k < ND - 1; k++) {
+                for (int i = 0; i < 4; i++)
+                    p[i] = OB_PPAR[st][0][k][i][a] + U * OB_PPAR[st][1][k][i][a] + U * U * OB_PPAR[st][2][k][i][a];
+                B[a * ND + k] = p[0] + Om * p[1] + (Om * Om) * p[2] + Omd * p[3];
+            }
             for (int b = 0; b < NDOF; b++) kq += QS_K[st][0][0][a][b] * e.q_s[b];
-            B[a * ND] = a < N_MODES ? speed + euler : 0.0;
-            B[a * ND + 1] = a < N_MODES ? 0.0 : speed;
-            B[a * ND + 2] = a < N_MODES ? 0.0 : euler;
-            B[a * ND + 3] = -kq;
+            B[a * ND + ND - 1] = -kq;
         }
         matmul(G, B, GB, NQ, NDOF, ND);
         const double* d = x + NQ;

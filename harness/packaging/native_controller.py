@@ -18,6 +18,8 @@ Arrays (``m = 2 n`` coordinates, ``N`` channels; index ``s`` = piezo_stiffness, 
     OB_C[s][j][2][m][m]                      C0, C1 (C = C0 + Om C1) per U^j, at damping_beta = 0
     OB_CB[s][2][m][m]                        their damping_beta coefficient
     OB_H[s][N][m]                            sensor matrix H = K_pea^T / C_p
+    OB_PPAR[s][j][2][4][m]                   the load's sensitivity to rho_fluid, m_tip (relative) per U^j
+                                             (NominalDynamics.P_par: the disturbance states' loads)
 """
 from __future__ import annotations
 
@@ -64,7 +66,8 @@ def controller_data(slave, observer: bool) -> str:
     from fmu_plant.model import PipeModel
 
     base = plant_parameters(slave._values, slave.nominal)
-    out = {k: [] for k in ("QS_K", "QS_P", "QS_KPEA", "QS_PINV", "QS_TIP", "OB_M", "OB_MINV", "OB_C", "OB_CB", "OB_H")}
+    out = {k: [] for k in ("QS_K", "QS_P", "QS_KPEA", "QS_PINV", "QS_TIP", "OB_M", "OB_MINV", "OB_C", "OB_CB", "OB_H",
+                                   "OB_PPAR")}
     for stiff in (False, True):
         def model(U, beta=0.0):
             changes = dict(U=U, piezo_stiffness=stiff)
@@ -93,13 +96,16 @@ def controller_data(slave, observer: bool) -> str:
             d = NominalDynamics(direct_model)
             _check("C", np.array(d.C), C[0] + U * C[1] + U * U * C[2] + beta * CB)
             _check("M", d.M, dyn[0].M)
+            PP = _quadratic(*[q.P_par for q in dyn])  # (3, 2, 4, m)
+            _check("P_par", d.P_par, PP[0] + U * PP[1] + U * U * PP[2])
             out["OB_M"].append(dyn[0].M)
             out["OB_MINV"].append(np.linalg.inv(dyn[0].M))
             out["OB_C"].append(C)
             out["OB_CB"].append(CB)
             out["OB_H"].append(dyn[0].H)
+            out["OB_PPAR"].append(PP)
     names = ["QS_K", "QS_P", "QS_KPEA", "QS_PINV", "QS_TIP"]
     if observer:
-        names += ["OB_M", "OB_MINV", "OB_C", "OB_CB", "OB_H"]
+        names += ["OB_M", "OB_MINV", "OB_C", "OB_CB", "OB_H", "OB_PPAR"]
     parts = ["#define HAS_QUASI_STATIC 1"] + [_array(n, out[n]) for n in names]
     return "\n".join(parts)
