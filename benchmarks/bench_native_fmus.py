@@ -3,7 +3,10 @@
 - native pair: dist/native RotatingPipe + AdaptiveRobustController (plain C, pipe-cosim build --native);
 - trivial pair: two pythonfmu FMUs with the same interface and nothing inside (the plant's 12 outputs q, qd and
   2 inputs v_a; the controller's 12 inputs and 2 outputs), the floor of any pythonfmu FMU pair;
-- Python pair: the Python RotatingPipe + AdaptiveRobustController FMUs (for reference).
+- Python pair: the Python RotatingPipe + AdaptiveRobustController FMUs, the controller's law in compiled C
+  (fmu_controller/kernel, bundled by pipe-cosim build);
+- Python pair, numpy law: the same two FMUs with ``PIPE_COSIM_LAW_BACKEND=numpy`` while they are instantiated
+  (the controller runs the numpy law, the reference: the state before the compiled laws).
 
 All three are wired the same way and stepped by the same loop (a Gauss-Seidel macro step at 1 ms: get the
 plant's q, qd, set them in the controller, get v_a, set it in the plant, step both), in turns in one process
@@ -102,10 +105,19 @@ class Slave:
         self.fmu.freeInstance()
 
 
-def macro_step_cost(plant_fmu, controller_fmu, steps: int, parameters: dict) -> float:
-    """Seconds per macro step (the stepping loop alone) for a fresh pair."""
-    plant = Slave(plant_fmu, "plant", parameters)
-    ctrl = Slave(controller_fmu, "controller")
+def macro_step_cost(plant_fmu, controller_fmu, steps: int, parameters: dict, env: dict | None = None) -> float:
+    """Seconds per macro step (the stepping loop alone) for a fresh pair (``env``: set while it initialises)."""
+    saved = {k: os.environ.get(k) for k in env or {}}
+    os.environ.update(env or {})
+    try:
+        plant = Slave(plant_fmu, "plant", parameters)
+        ctrl = Slave(controller_fmu, "controller")
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     hub = [n for n in ("Omega", "Omega_dot") if n in ctrl.vr and n in plant.vr]  # the default law's hub inputs
     pvr = [plant.vr[n] for n in Q + QD + hub]
     cvr = [ctrl.vr[n] for n in Q + QD + hub]
@@ -140,6 +152,8 @@ def main() -> int:
             "native pair": (nat["RotatingPipe"], nat["AdaptiveRobustController"], seed),
             "trivial pythonfmu pair": (trivial["plant"], trivial["controller"], {}),
             "Python pair": (py["RotatingPipe"], py["AdaptiveRobustController"], seed),
+            "Python pair, numpy law": (py["RotatingPipe"], py["AdaptiveRobustController"], seed,
+                                       {"PIPE_COSIM_LAW_BACKEND": "numpy"}),
         }
         names = list(pairs)
         costs = {n: [] for n in names}
@@ -148,13 +162,13 @@ def main() -> int:
         for r in range(args.rounds):
             order = names[r % len(names):] + names[:r % len(names)]
             for n in order:
-                plant, ctrl, params = pairs[n]
-                costs[n].append(macro_step_cost(plant, ctrl, args.steps, params))
+                plant, ctrl, params = pairs[n][:3]
+                costs[n].append(macro_step_cost(plant, ctrl, args.steps, params, *pairs[n][3:]))
             for n in names:
                 ratios[n].append(costs[n][-1] / costs["trivial pythonfmu pair"][-1])
             print(f"round {r + 1}: " + ", ".join(f"{n} {costs[n][-1] * 1e6:.1f} us" for n in names)
-                  + f"; native / trivial {ratios['native pair'][-1]:.2f}, Python / trivial "
-                  f"{ratios['Python pair'][-1]:.2f}", flush=True)
+                  + "; / trivial: " + ", ".join(f"{n} {ratios[n][-1]:.2f}" for n in names if "trivial" not in n),
+                  flush=True)
         print(f"load average after: {os.getloadavg()[0]:.2f}")
         med = {n: statistics.median(c) for n, c in costs.items()}
         print(f"\nmedian per macro step over {args.rounds} rounds of {args.steps} steps (1 ms, FMPy FMU2Slave), and "

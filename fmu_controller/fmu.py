@@ -23,8 +23,12 @@ from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 
 from fmu_common.ports import Enumeration
 
+from .kernel import binding as _law_binding
+from .kernel.compiled import make_law as compiled_law
 from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, default_law_gains, nominal_actuator_matrix
 from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel, nominal_quasi_static
+
+_law_binding.preload_bundled()  # inside an FMU: while its extraction folder exists (fmu_plant/kernel/binding.py)
 
 LAW = Enumeration("ControlLaw", ("feedforward", "seed"), (
     "default: the seed's adaptive-robust feedback on the deviation from the nominal quasi-static state, with "
@@ -314,12 +318,13 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
         m = 2 * self.n_modes
         if v["law"] == 2:  # the seed's law, exactly
             K, v_max = self._actuator_matrix()
-            return AdaptiveRobustLaw(K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
-                                     gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
-                                     mu0=self._vec("mu0", 3))
+            return compiled_law(AdaptiveRobustLaw, K, v_max, K_D=self._vec("K_D", m), Lambda=self._vec("Lambda", m),
+                                gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"],
+                                mu0=self._vec("mu0", 3))
         params = plant_parameters(v, self.nominal)
-        return FeedforwardAdaptiveRobustLaw(
-            nominal_quasi_static(params, self.n_modes, self.basis), params.v_max, K_D=self._vec("K_D_dev", m),
+        return compiled_law(
+            FeedforwardAdaptiveRobustLaw, nominal_quasi_static(params, self.n_modes, self.basis), params.v_max,
+            K_D=self._vec("K_D_dev", m),
             Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
             K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
             v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
@@ -344,7 +349,7 @@ class PDControllerSlave(ControllerSlave):
     def make_law(self):
         K, v_max = self._actuator_matrix()
         m = 2 * self.n_modes
-        return PDLaw(K, v_max, kp=self._vec("kp", m), kd=self._vec("kd", m))
+        return compiled_law(PDLaw, K, v_max, kp=self._vec("kp", m), kd=self._vec("kd", m))
 
 
 class PassiveControllerSlave(ControllerSlave):

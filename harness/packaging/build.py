@@ -23,7 +23,9 @@ must differ from what pythonfmu writes:
 The FMU also carries ``resources/requirements.txt`` and ``documentation/index.html`` (ports, parameters,
 units, defaults, sources). The plant FMU carries the compiled plant kernel (fmu_plant/kernel, built with
 the same C compiler) next to its binding, and the kernel's C sources; it loads the library through ctypes
-and falls back to compiling the sources, then to the numpy model, where the library cannot be loaded.
+and falls back to compiling the sources, then to the numpy model, where the library cannot be loaded. The
+AdaptiveRobustController and PDController FMUs carry the compiled control laws (fmu_controller/kernel: the
+native controllers' C behind a small entry point) with their sources and the same fallbacks to the numpy laws.
 
 The model description and documentation page are in ``description``, the status shim in ``shim``, the
 project metadata in ``metadata``.
@@ -82,6 +84,14 @@ def _pythonfmu_dir() -> Path:
     return Path(pythonfmu.__file__).resolve().parent
 
 
+#: The C files besides fmu_controller/kernel/ that the compiled laws of the controller FMUs are built from
+#: (fmu_controller/kernel/binding.py SOURCES), bundled so that a controller FMU can compile them where it runs.
+LAW_SOURCES = ("fmu_controller/native/adaptive_robust.c", "fmu_controller/native/feedforward.h",
+               "fmu_controller/native/controller.h", "fmu_controller/native/pd.c", "fmu_common/native/fmu_model.h")
+#: The controller FMUs whose laws run compiled (fmu_controller/kernel): the library is bundled into them.
+LAW_MODELS = ("AdaptiveRobustController", "PDController")
+
+
 def _collect(source_root: Path, packages) -> dict[str, bytes]:
     """Relative path -> content of every file to bundle: the packages' .py and data/*.json, pythonfmu's .py."""
     files: dict[str, bytes] = {}
@@ -96,6 +106,9 @@ def _collect(source_root: Path, packages) -> dict[str, bytes]:
             if (f.suffix == ".py" or (f.suffix == ".json" and f.parent.name == "data")
                     or (f.suffix in (".c", ".h") and f.parent.name == "kernel")):
                 files[rel.as_posix()] = f.read_bytes()
+    if "fmu_controller" in packages:  # the native controllers' C that the compiled laws are built from
+        for rel in LAW_SOURCES:
+            files[rel] = (source_root / rel).read_bytes()
     if "fmu_common/__init__.py" in files:  # the FMU reports the version it was built from
         files["fmu_common/__init__.py"] = freeze_version(files["fmu_common/__init__.py"].decode("utf-8")).encode("utf-8")
     pfmu = _pythonfmu_dir()
@@ -188,15 +201,19 @@ def _describe(resources: Path, entry: str, model: str, package: str):
 
 
 def build_fmu(model: str, out_dir: Path, n_modes: int = 3, source_root: Path | None = None,
-              shim: StatusShim | None = None, kernel: Path | None = None, basis: str = "auto") -> Path:
+              shim: StatusShim | None = None, kernel: Path | None = None, basis: str = "auto",
+              laws: Path | None = None) -> Path:
     """Build one FMU into out_dir/<model>.fmu and return its path (``kernel``: the compiled plant kernel,
-    bundled into the plant FMU; ``basis`` resolved: auto -> patch)."""
+    bundled into the plant FMU; ``laws``: the compiled control laws for n_modes, bundled into the controllers
+    of ``LAW_MODELS``; ``basis`` resolved: auto -> patch)."""
     spec = MODELS[model]
     basis = _resolved_basis(basis)
     source_root = Path(source_root or default_source_root())
     files = _collect(source_root, spec.packages)
     if kernel is not None and model == "RotatingPipe":
         files[f"fmu_plant/kernel/{kernel.name}"] = kernel.read_bytes()
+    if laws is not None and model in LAW_MODELS:
+        files[f"fmu_controller/kernel/{laws.name}"] = laws.read_bytes()
     digest = hashlib.sha256(f"{model}|n={n_modes}|basis={basis}|shim={shim is not None}|v1".encode())
     for rel, content in sorted(files.items()):
         digest.update(rel.encode() + b"\0" + hashlib.sha256(content).digest())
@@ -286,7 +303,26 @@ def build_fmus(out_dir="dist", n_modes: int = 3, models=None, source_root=None, 
         if set(names) & GAIN_MODELS:
             _check_gains(n_modes, basis)
         kernel = compile_kernel(Path(tmp), compiler) if "RotatingPipe" in names else None
-        return [build_fmu(m, out_dir, n_modes, source_root, shim, kernel, basis) for m in names]
+        laws = compile_laws(Path(tmp), n_modes, compiler) if set(names) & set(LAW_MODELS) else None
+        return [build_fmu(m, out_dir, n_modes, source_root, shim, kernel, basis, laws) for m in names]
+
+
+def compile_laws(out_dir: Path, n_modes: int, compiler: str | None = None) -> Path | None:
+    """The controllers' compiled laws (fmu_controller/kernel) for n_modes in out_dir, or None with a note if they
+    cannot be built (the controller FMUs then compile them where they run, or run the numpy laws)."""
+    from fmu_controller.kernel import binding
+
+    cc = find_compiler(compiler)
+    if cc is None:
+        print("pipe-cosim build: note: no C compiler: the controller FMUs get no compiled laws (they compile the "
+              "bundled sources where they run if a compiler is there, else run the numpy laws)", file=sys.stderr)
+        return None
+    try:
+        return binding.compile_library(n_modes, out_dir, cc=cc)
+    except binding.LawLibraryUnavailable as exc:
+        print(f"pipe-cosim build: note: the controller FMUs get no compiled laws (they will run the numpy laws): "
+              f"{exc}", file=sys.stderr)
+        return None
 
 
 def compile_kernel(out_dir: Path, compiler: str | None = None) -> Path | None:
