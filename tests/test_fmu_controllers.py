@@ -1,11 +1,14 @@
 """Controller FMUs in FMPy: the same voltages as the pure laws, the closed loop with the plant FMU equal to
-the monolithic runner, state save/restore, serialisation, reset and independent instances."""
+the monolithic runner, state save/restore, serialisation, reset and independent instances. The pure laws are made
+by ``make_law``, as the FMUs make theirs (compiled C where it is built, else numpy: tests/test_compiled_laws.py
+compares the two)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from fmu_support import N_MODES, PLANT_OUTPUTS_Q, PLANT_OUTPUTS_QD, VA, Instance, built_fmus
 
+from fmu_controller.kernel.compiled import make_law
 from fmu_controller.laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, nominal_actuator_matrix
 from fmu_plant import PlantParameters
 
@@ -28,8 +31,8 @@ def ar_settings():
     fmu.update({f"gamma[{k + 1}]": x for k, x in enumerate(gamma)})
     fmu.update({"mu0[1]": 0.01, "epsilon0": 0.02, "law": 2})  # law = seed
     K = nominal_actuator_matrix(PlantParameters(**NOMINAL), N_MODES)
-    law = AdaptiveRobustLaw(K, 150.0, K_D=K_D, Lambda=g["Lambda"], gamma=gamma, epsilon0=0.02,
-                            K_epsilon=g["K_epsilon"], mu0=[0.01, g["mu0"][1], g["mu0"][2]])
+    law = make_law(AdaptiveRobustLaw, K, 150.0, K_D=K_D, Lambda=g["Lambda"], gamma=gamma, epsilon0=0.02,
+                   K_epsilon=g["K_epsilon"], mu0=[0.01, g["mu0"][1], g["mu0"][2]])
     return fmu, law
 
 
@@ -38,7 +41,7 @@ def pd_settings():
     kp = g["kp"] * 3.0
     fmu = dict(NOMINAL, **{f"kp[{k + 1}]": x for k, x in enumerate(kp)})
     K = nominal_actuator_matrix(PlantParameters(**NOMINAL), N_MODES)
-    return fmu, PDLaw(K, 150.0, kp=kp, kd=g["kd"])
+    return fmu, make_law(PDLaw, K, 150.0, kp=kp, kd=g["kd"])
 
 
 SETTINGS = {"AdaptiveRobustController": ar_settings, "PDController": pd_settings,
@@ -157,7 +160,7 @@ def test_closed_loop_of_fmus_equals_the_monolithic_runner(fmus):
     params = PlantParameters(U=1.0, omega=2.0, t_spinup=1.0)
     K = nominal_actuator_matrix(params, N_MODES)
     g = default_gains(N_MODES)["adaptive_robust"]
-    ref = run_monolithic(params, AdaptiveRobustLaw(K, params.v_max, **g), N_MODES, stop_time=0.5, step=1e-3)
+    ref = run_monolithic(params, make_law(AdaptiveRobustLaw, K, params.v_max, **g), N_MODES, stop_time=0.5, step=1e-3)
     plant = Instance(fmus["RotatingPipe"], "plant").initialize(U=1.0, omega=2.0, t_spinup=1.0)
     ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize(law=2)  # law = seed
     states, tips, volts = [], [], []
@@ -191,10 +194,10 @@ def test_default_law_closed_loop_of_fmus_equals_the_monolithic_runner(fmus):
     from harness.studies.monolithic import run_monolithic
 
     params = PlantParameters(U=0.5, omega=1.0, t_spinup=1.0, piezo_stiffness=False)
-    law = FeedforwardAdaptiveRobustLaw(nominal_quasi_static(params, N_MODES), params.v_max,
-                                       **default_law_gains(N_MODES, "seed"), **{
-                                           k: v for k, v in default_gains(N_MODES)["adaptive_robust"].items()
-                                           if k in ("gamma", "epsilon0", "K_epsilon", "mu0")})
+    law = make_law(FeedforwardAdaptiveRobustLaw, nominal_quasi_static(params, N_MODES), params.v_max,
+                   **default_law_gains(N_MODES, "seed"), **{
+                       k: v for k, v in default_gains(N_MODES)["adaptive_robust"].items()
+                       if k in ("gamma", "epsilon0", "K_epsilon", "mu0")})
     ref = run_monolithic(params, law, N_MODES, stop_time=0.5, step=1e-3)
     plant = Instance(fmus["RotatingPipe"], "plant").initialize(U=0.5, omega=1.0, t_spinup=1.0, piezo_stiffness=False)
     ctrl = Instance(fmus["AdaptiveRobustController"], "ctrl").initialize(U=0.5, piezo_stiffness=False)
