@@ -24,6 +24,7 @@ from fmu_plant.parameters import SPECS_BY_NAME, PlantParameters
 from fmu_common.ports import Enumeration
 
 from .kernel import binding as _law_binding
+from .kernel.compiled import CompiledLaw
 from .kernel.compiled import make_law as compiled_law
 from .laws import AdaptiveRobustLaw, PassiveLaw, PDLaw, default_gains, default_law_gains, nominal_actuator_matrix
 from .robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel, nominal_quasi_static
@@ -66,11 +67,14 @@ class ControllerSlave(GuardedSlave):
         self._preview = None  # law built from the current values before initialisation (initial unknowns)
         self._v = None  # cached output for the current inputs and law state
         self._in = None  # cached (q, qd) arrays of the current input values
+        self._staged_for = None  # the compiled law whose block holds the current input values
         super().__init__(**kwargs)
         n = self.n_modes
         self._q_names = indexed("q1", n) + indexed("q2", n)
         self._qd_names = indexed("q1_dot", n) + indexed("q2_dot", n)
         self._in_names = self._q_names + self._qd_names
+        # the inputs a compiled law reads, in its block's order (fmu_controller/kernel/binding.py Layout)
+        self._stage_names = self._in_names + [name for name, _, _ in self.hub_inputs()]
 
     # -- ports ----------------------------------------------------------------------------------------
     def coordinate_ports(self) -> list[Port]:
@@ -172,19 +176,40 @@ class ControllerSlave(GuardedSlave):
                             np.array([v[name] for name in self._qd_names]))
         return x
 
+    def _staged(self):
+        """The law if it is compiled, with the current inputs in its block (they passed the FMU's checks, so the
+        law's own checks are skipped); None for a numpy law or before initialisation (the general path)."""
+        law = self._law
+        if not isinstance(law, CompiledLaw):
+            return None
+        if self._staged_for is not law:
+            values = self._values
+            law.stage([values[name] for name in self._stage_names])
+            self._staged_for = law
+        return law
+
     def initialize(self, start_time):
         law = self.make_law()
         law.reset(start_time)
-        self._law, self._preview, self._v = law, None, None
+        self._law, self._preview, self._v, self._staged_for = law, None, None, None
 
     def step(self, t, h):
-        self._law.advance(t + h, *self._inputs(), *self._hub())
+        law = self._staged()
+        if law is not None:
+            law.staged_advance(t + h)
+        else:
+            self._law.advance(t + h, *self._inputs(), *self._hub())
         self._v = None
 
     fast_inputs = True  # inputs have no range: the default accept_inputs (finite) is check_value's test
 
     def inputs_changed(self, names, values):
         self._v = None
+        if names == self._stage_names and isinstance(self._law, CompiledLaw):  # every input in the block's order
+            self._law.stage(values)
+            self._staged_for, self._in = self._law, None
+            return
+        self._staged_for = None
         k = len(self._in_names)
         if names[:k] == self._in_names:  # the coordinates in the plant's output order: the arrays straight away
             m = len(self._q_names)
@@ -198,10 +223,13 @@ class ControllerSlave(GuardedSlave):
         def read():
             v = self._v
             if v is None:
-                if self._law is None:  # before initialisation: the general path
+                law = self._staged()
+                if law is not None:
+                    v = self._v = law.staged_output()
+                elif self._law is None:  # before initialisation: the general path
                     return None
-                v = self._v = self._law.output(*self._inputs(), *self._hub())
-            v = v.tolist()
+                else:
+                    v = self._v = self._law.output(*self._inputs(), *self._hub()).tolist()
             return [v[k] for k in idx]
         return read
 
@@ -217,7 +245,7 @@ class ControllerSlave(GuardedSlave):
         return float(self._v[int(port.name[4:-1]) - 1])
 
     def value_changed(self, port, old):
-        self._v = self._in = None
+        self._v = self._in = self._staged_for = None
         if port.causality != "parameter":
             return
         self._preview = None
@@ -231,7 +259,7 @@ class ControllerSlave(GuardedSlave):
         return {"law": self._law.get_state()}
 
     def restore(self, core):
-        self._v = self._preview = self._in = None
+        self._v = self._preview = self._in = self._staged_for = None
         if core is None:
             self._law = None
             return

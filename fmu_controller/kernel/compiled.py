@@ -26,7 +26,7 @@ from ..laws import AdaptiveRobustLaw, ControlLawError, PDLaw, _actuator_matrix, 
 from ..robust import FeedforwardAdaptiveRobustLaw, QuasiStaticModel
 from . import binding as _b
 
-__all__ = ["CompiledFeedforwardLaw", "CompiledSeedLaw", "CompiledPDLaw", "make_law", "resolve_backend",
+__all__ = ["CompiledLaw", "CompiledFeedforwardLaw", "CompiledSeedLaw", "CompiledPDLaw", "make_law", "resolve_backend",
            "BACKENDS", "BACKEND_ENV"]
 
 BACKENDS = ("auto", "numpy", "c")
@@ -115,6 +115,22 @@ class _Compiled:
         t_new = float(t_new)
         if self._state.t != t_new:  # t + (t_new - t) rounded off t_new (only when t_new > 2 t > 0)
             self._state.t = t_new
+
+
+    # -- the FMU's path (fmu_controller/fmu.py): inputs already checked finite by the FMU, in the block's order
+    def stage(self, values) -> None:
+        """Put checked inputs [q1, q2, q1_dot, q2_dot(, Omega, Omega_dot)] (floats) into the block."""
+        self._block[:len(values)] = values
+
+    def staged_output(self) -> list:
+        """``output`` for the staged inputs, as a list of floats."""
+        if self._lib.outputs(*self._out_args):
+            raise np.linalg.LinAlgError(self._msg.value.decode(errors="replace"))
+        return self._block[self._va].tolist()
+
+    def staged_advance(self, t_new: float) -> None:
+        """``advance`` for the staged inputs."""
+        self._c_advance(t_new, self._step_length(t_new))
 
 
 class CompiledFeedforwardLaw(_Compiled, FeedforwardAdaptiveRobustLaw):
@@ -221,7 +237,12 @@ class CompiledPDLaw(_Compiled, PDLaw):
         self._stage(q, qd)
         return self._c_output()
 
+    def staged_advance(self, t_new: float) -> None:
+        self._step_length(t_new)  # no state but the time (PDLaw's advance is ControlLaw's)
+        self.t = float(t_new)
 
+
+CompiledLaw = _Compiled  # the common base: ``isinstance(law, CompiledLaw)`` tells a compiled law
 COMPILED = {FeedforwardAdaptiveRobustLaw: CompiledFeedforwardLaw, AdaptiveRobustLaw: CompiledSeedLaw,
             PDLaw: CompiledPDLaw}
 
