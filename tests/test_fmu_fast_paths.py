@@ -100,3 +100,44 @@ def test_harness_bound_calls_check_the_status_like_call(fmus):
     inst.close()
     with pytest.raises(FMUCallError):  # a closed instance is reported, not called
         get_va()
+
+
+def test_plant_reuses_its_input_segment_with_the_same_numbers():
+    """With a prescribed hub and flow the plant keeps the input segment of the last step while the driven values
+    stay the same (fmu_plant/fmi/plant.py step): bit for bit what a new segment per step gives, through a tip-force
+    jump and back, a saved and restored FMU state and a tunable change."""
+    from harness.packaging.native_fmu import python_slave
+
+    def plant(reuse: bool):
+        s = python_slave("RotatingPipe", N_MODES)
+        s.enter_initialization_mode()
+        s.set_real([s.port["U"].value_reference, s.port["t_spinup"].value_reference], [0.8, 0.3])
+        s.exit_initialization_mode()
+        return s, reuse
+
+    names = PLANT_OUTPUTS_Q + PLANT_OUTPUTS_QD + ["tip_lateral", "hub_torque", "theta"]
+    runs = [plant(True), plant(False)]
+    traces = [[], []]
+    for (s, reuse), trace in zip(runs, traces):
+        vr = {n: s.port[n].value_reference for n in names + VA + ["F_tip", "U"]}
+        t, saved = 0.0, None
+        for k in range(160):
+            if k in (40, 80):
+                s.set_real([vr["F_tip"]], [5.0 if k == 40 else 0.0])
+            if k == 100:
+                s.set_real([vr["U"]], [0.9])  # tunable: a new model continues the motion
+            if k == 120:
+                saved = s._get_fmu_state()
+            if k == 140:
+                s._set_fmu_state(saved)
+                t = 120e-3
+            s.set_real([vr["v_a[1]"], vr["v_a[2]"]], [80.0 * math.sin(0.05 * k), -30.0])
+            if not reuse:
+                s._held = None  # a new segment at every step, as before the reuse
+            assert s.do_step(t, 1e-3)
+            if reuse and k not in (40, 80):  # a jump of F_tip starts a segment that is not kept (a restart there)
+                assert s._held is not None, k  # prescribed hub and flow: the segment is kept
+            t += 1e-3
+            trace.append(s.get_real([vr[n] for n in names]))
+    assert np.array_equal(np.array(traces[0]), np.array(traces[1]))
+    assert np.isfinite(np.array(traces[0])).all()

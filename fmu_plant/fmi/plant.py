@@ -164,6 +164,7 @@ class RotatingPipeSlave(GuardedSlave):
         self._out: list[float] = [math.nan] * len(self._slot)  # filled in place, never rebound
         self._point = None  # (model, integrator, q, t) the derived outputs are computed from
         self._missing = _DERIVED  # derived groups not yet computed for this point
+        self._held = None  # (model, input segment, driven values) of the last step: the segment still serves
 
     # -- ports ----------------------------------------------------------------------------------------
     def define_ports(self):
@@ -357,9 +358,17 @@ class RotatingPipeSlave(GuardedSlave):
                             f"max_internal_step = {h_max!r} s; accepted: at most {MAX_SUBSTEPS} "
                             "(raise max_internal_step or shorten the step)")
         h_sub = h / n_sub  # equal sub-steps: the Newmark tangent is reused across steps
-        v = np.array([self._values[name] for name in self._va])
-        integ = self._integ
-        self._model.set_inputs(t, **self._driven_values())
+        values = self._values
+        v = np.array([values[name] for name in self._va])
+        integ, model = self._integ, self._model
+        driven = tuple([values[name] for name in self._driven])
+        held = self._held
+        if held is None or held[0] is not model or held[1] is not model.inputs or held[2] != driven:
+            model.set_inputs(t, **dict(zip(DRIVEN_KEYS, driven)))
+            seg = model.inputs
+            # prescribed hub and flow, no jump: this segment serves every later step with the same driven values
+            # (a new one would differ only in t0 and theta0, which only the input profiles read)
+            self._held = None if (model._hub_input or model._flow_input or seg.jumped) else (model, seg, driven)
         for _ in range(n_sub):
             integ.step(h_sub, v)
         self._update_outputs(t + h, left=True)
