@@ -24,7 +24,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from ctypes import c_char_p, c_double, c_int, c_size_t, c_void_p
+from ctypes import c_int, c_size_t
 from pathlib import Path
 
 from fmu_plant.kernel.binding import cache_dir, compiler_command
@@ -272,4 +272,4 @@ def reset() -> None:
 
 
 __all__ = ["Layout", "LawLibrary", "LawLibraryUnavailable", "compile_library", "config_header", "library",
-           "preload_bundled", "unavailable_reason", "reset", "c_char_p", "c_double", "c_void_p"]
+           "preload_bundled", "unavailable_reason", "reset"]

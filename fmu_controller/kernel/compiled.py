@@ -16,6 +16,7 @@ allows it, else the numpy law, with a warning saying why (once per reason) when 
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import warnings
 from ctypes import byref, c_double, c_int, c_void_p
@@ -34,6 +35,7 @@ BACKEND_ENV = "PIPE_COSIM_LAW_BACKEND"
 _warned: set = set()
 
 
+@functools.lru_cache(maxsize=None)
 def _core_type(ndof: int):
     """ctypes mirror of adaptive_robust.c's Core (law = seed fields, then feedforward.h's FFState)."""
     class FFState(ctypes.Structure):
