@@ -4,7 +4,11 @@ process; prints the wall times and their ratio (target: co-simulation / monolith
 whole default ``pipe-cosim run`` (all scenarios, figures and report) in a subprocess.
 
     python benchmarks/bench_cosim_overhead.py [--rounds 5] [--stop 20] [--case appendix-w1-u0.5-ar]
-                                               [--fmus python|native] [--skip-default-run]
+                                               [--fmus python|native] [--skip-default-run] [--law-backends c,numpy]
+
+``--law-backends c,numpy`` measures each round once per backend of the controller's law (the compiled C of
+fmu_controller/kernel, the numpy reference; ``PIPE_COSIM_LAW_BACKEND`` set while the FMUs initialise and the
+monolithic law is made), both sides alike, and prints one summary per backend: before/after in one run.
 
 The monolithic side runs the controller FMU's own law (its Python slave class with the scenario's parameter
 values, e.g. the default law or law = seed), so both sides agree to round-off.
@@ -80,6 +84,45 @@ def monolithic(scenario, stop: float):
     return t2 - t0, t2 - t1, out["tip_lateral"], c2 - c1
 
 
+class law_backend:
+    """``PIPE_COSIM_LAW_BACKEND`` set to ``name`` inside the block (None: left as it is)."""
+
+    def __init__(self, name: str | None):
+        self.name, self.saved = name, None
+
+    def __enter__(self):
+        if self.name is not None:
+            self.saved = os.environ.get("PIPE_COSIM_LAW_BACKEND")
+            os.environ["PIPE_COSIM_LAW_BACKEND"] = self.name
+
+    def __exit__(self, *exc):
+        if self.name is not None:
+            if self.saved is None:
+                os.environ.pop("PIPE_COSIM_LAW_BACKEND", None)
+            else:
+                os.environ["PIPE_COSIM_LAW_BACKEND"] = self.saved
+
+
+def summary(label: str, co: list, mono: list, stop: float, step: float, load0: float) -> None:
+    diff = np.abs(co[-1][2] - mono[-1][2]).max() / np.abs(mono[-1][2]).max()
+    ct, ml = statistics.median(c[0] for c in co), statistics.median(m[0] for m in mono)
+    cl, mll = statistics.median(c[1] for c in co), statistics.median(m[1] for m in mono)
+    print(f"{label}: {stop:g} s at {step * 1e3:g} ms, {len(co)} rounds (medians)")
+    print(f"  co-simulation  total {ct:.2f} s  loop {cl:.2f} s")
+    print(f"  monolithic     total {ml:.2f} s  loop {mll:.2f} s")
+    print(f"  ratio co-simulation / monolithic: total {ct / ml:.3f}, loop {cl / mll:.3f} "
+          f"(target <= {TARGET}: {'met' if ct / ml <= TARGET else 'missed'})")
+    pairs = sorted(c[0] / m[0] for c, m in zip(co, mono))
+    cpu = statistics.median(c[3] for c in co) / statistics.median(m[3] for m in mono)
+    print(f"  per-round ratios {', '.join(f'{r:.2f}' for r in pairs)} (median {statistics.median(pairs):.3f}); "
+          f"CPU-time ratio of the loops {cpu:.3f}")
+    print(f"  load average (1 min) before {load0:.2f}, after {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print(f"  max |tip_lateral difference| / peak: {diff:.2e} (same coupling: round-off)")
+    steps = stop / step
+    print(f"  per macro step: co-simulation {cl / steps * 1e6:.1f} us, monolithic {mll / steps * 1e6:.1f} us, "
+          f"overhead {(cl - mll) / steps * 1e6:.1f} us")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rounds", type=int, default=5)
@@ -89,7 +132,11 @@ def main(argv=None) -> int:
                     help="co-simulate the Python FMUs (default) or the native ones (plain C; the native controller "
                          "implements law = seed only: use --case appendix-w1-u0.5-seed)")
     ap.add_argument("--skip-default-run", action="store_true")
+    ap.add_argument("--law-backends", default=None,
+                    help="comma-separated backends of the controller's law to measure in turns (c, numpy, auto); "
+                         "default: as $PIPE_COSIM_LAW_BACKEND says")
     args = ap.parse_args(argv)
+    backends = [b.strip() for b in args.law_backends.split(",")] if args.law_backends else [None]
 
     scenario = load()[args.case]
     with tempfile.TemporaryDirectory(prefix="bench-cosim-") as tmp:
@@ -100,34 +147,24 @@ def main(argv=None) -> int:
             build_native_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
         else:
             build_fmus(fmu_dir, 3, [scenario.plant, scenario.controller])
-        co, mono = [], []
+        co = {b: [] for b in backends}
+        mono = {b: [] for b in backends}
         load0 = os.getloadavg()[0]
         for k in range(args.rounds):  # in turns, so drifts of the machine hit both alike
-            if k % 2 == 0:
-                mono.append(monolithic(scenario, args.stop))
-                co.append(cosim(fmu_dir, scenario, args.stop))
-            else:
-                co.append(cosim(fmu_dir, scenario, args.stop))
-                mono.append(monolithic(scenario, args.stop))
-            print(f"round {k + 1}: co-simulation {co[-1][0]:.2f} s (loop {co[-1][1]:.2f} s), "
-                  f"monolithic {mono[-1][0]:.2f} s (loop {mono[-1][1]:.2f} s)")
-        diff = np.abs(co[-1][2] - mono[-1][2]).max() / np.abs(mono[-1][2]).max()
-        ct, ml = statistics.median(c[0] for c in co), statistics.median(m[0] for m in mono)
-        cl, mll = statistics.median(c[1] for c in co), statistics.median(m[1] for m in mono)
-        print(f"case {args.case} on the {args.fmus} FMUs: {args.stop:g} s at {scenario.step * 1e3:g} ms, {args.rounds} rounds (medians)")
-        print(f"  co-simulation  total {ct:.2f} s  loop {cl:.2f} s")
-        print(f"  monolithic     total {ml:.2f} s  loop {mll:.2f} s")
-        print(f"  ratio co-simulation / monolithic: total {ct / ml:.3f}, loop {cl / mll:.3f} "
-              f"(target <= {TARGET}: {'met' if ct / ml <= TARGET else 'missed'})")
-        pairs = sorted(c[0] / m[0] for c, m in zip(co, mono))
-        cpu = statistics.median(c[3] for c in co) / statistics.median(m[3] for m in mono)
-        print(f"  per-round ratios {', '.join(f'{r:.2f}' for r in pairs)} (median {statistics.median(pairs):.3f}); "
-              f"CPU-time ratio of the loops {cpu:.3f}")
-        print(f"  load average (1 min) before {load0:.2f}, after {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
-        print(f"  max |tip_lateral difference| / peak: {diff:.2e} (same coupling: round-off)")
-        steps = args.stop / scenario.step
-        print(f"  per macro step: co-simulation {cl / steps * 1e6:.1f} us, monolithic {mll / steps * 1e6:.1f} us, "
-              f"overhead {(cl - mll) / steps * 1e6:.1f} us")
+            for b in (backends if k % 2 == 0 else backends[::-1]):
+                with law_backend(b):
+                    if k % 2 == 0:
+                        mono[b].append(monolithic(scenario, args.stop))
+                        co[b].append(cosim(fmu_dir, scenario, args.stop))
+                    else:
+                        co[b].append(cosim(fmu_dir, scenario, args.stop))
+                        mono[b].append(monolithic(scenario, args.stop))
+                print(f"round {k + 1}{f' (law backend {b})' if b else ''}: co-simulation {co[b][-1][0]:.2f} s "
+                      f"(loop {co[b][-1][1]:.2f} s), monolithic {mono[b][-1][0]:.2f} s (loop {mono[b][-1][1]:.2f} s)",
+                      flush=True)
+        for b in backends:
+            label = f"case {args.case} on the {args.fmus} FMUs" + (f", law backend {b}" if b else "")
+            summary(label, co[b], mono[b], args.stop, scenario.step, load0)
     if not args.skip_default_run:
         with tempfile.TemporaryDirectory(prefix="bench-run-") as tmp:
             cmd = [sys.executable, "-m", "harness", "run", "--no-progress", "--out", str(Path(tmp) / "results"),
