@@ -212,3 +212,55 @@ def test_backend_switch(lib, monkeypatch):
     monkeypatch.setenv(compiled.BACKEND_ENV, "fortran")
     with pytest.raises(ValueError, match="PIPE_COSIM_LAW_BACKEND"):
         make_law(PDLaw, K, V_MAX, basis="patch")
+
+
+def test_controller_fmu_with_the_compiled_law_follows_the_numpy_one(lib, monkeypatch):
+    """The controller slave (law = feedforward) on the compiled law and on the numpy law (PIPE_COSIM_LAW_BACKEND),
+    the same calls: inputs set in the block's order and otherwise, tunable changes while stepping, an FMU state
+    saved and restored; v_a agrees to 1e-12 of the peak at every step."""
+    from harness.packaging.native_fmu import python_slave
+
+    def call(backend, fn, *args):
+        monkeypatch.setenv(compiled.BACKEND_ENV, backend)  # read whenever the slave makes a law
+        return fn(*args)
+
+    slaves = {b: python_slave("AdaptiveRobustController", 3) for b in ("c", "numpy")}
+    for b, s in slaves.items():
+        call(b, s.enter_initialization_mode)
+        call(b, s.set_real, [s.port["U"].value_reference], [0.5])
+        call(b, s.exit_initialization_mode)
+    assert type(slaves["c"]._law) is CompiledFeedforwardLaw
+    assert type(slaves["numpy"]._law) is FeedforwardAdaptiveRobustLaw
+    s0 = slaves["c"]
+    names = s0._stage_names
+    vr = [s0.port[n].value_reference for n in names]
+    va = [s0.port[n].value_reference for n in ("v_a[1]", "v_a[2]")]
+    tunables = [s0.port[n].value_reference for n in ("K_D_dev[4]", "v_max", "U")]
+    out = {b: [] for b in slaves}
+    saved = {}
+    for b, s in slaves.items():
+        t = 0.0
+        for k in range(300):
+            q = np.sin(0.05 * k + np.arange(6)) * 1e-3 * (1 + 30 * (k % 41 == 0))
+            qd = np.cos(0.04 * k + np.arange(6)) * 1e-2
+            hub = [min(k * 1e-3, 0.2) * 5.0, 5.0 if k < 200 else 0.0]
+            if k % 3 == 0:  # another order than the block's: the values are staged from the variables
+                order = list(range(len(vr)))[::-1]
+                values = (list(q) + list(qd) + hub)
+                call(b, s.set_real, [vr[i] for i in order], [values[i] for i in order])
+            else:
+                call(b, s.set_real, vr, list(q) + list(qd) + hub)
+            if k == 100:
+                call(b, s.set_real, tunables, [2.0 * s._values["K_D_dev[4]"], 120.0, 0.6])
+            if k == 150:
+                saved[b] = call(b, s._get_fmu_state)
+            if k == 250:
+                call(b, s._set_fmu_state, saved[b])
+                t = 0.15
+            out[b].append(call(b, s.get_real, va))
+            assert call(b, s.do_step, t, 1e-3), k
+            t += 1e-3
+    assert type(slaves["c"]._law) is CompiledFeedforwardLaw  # rebuilt by the tunable change and the restore
+    a, b = np.array(out["numpy"]), np.array(out["c"])
+    assert np.abs(a).max() > 10.0
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
