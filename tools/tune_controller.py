@@ -18,16 +18,19 @@ loop is linearised about the spinning equilibrium of each case of the layout (om
 1 m/s; both plant configurations for the seed layout) and discretised exactly as the simulation runs it: one
 Newmark step (average acceleration) of 1 ms with the voltage held, the law's integral and the backward
 difference of q_s as discrete states. The robust term's largest gain rho = mu_max[0] is added to K_D as a
-second check, and every lateral mode must stay stable with the feedback scaled by 0.3 and 1.3 (saturation
-lowers the effective gain; 30 % upward margin). Objective: the largest decay rate, averaged over the cases
+second check. Objective ``--objective mode`` (the default): the largest decay rate, averaged over the cases
 (worst of both rho per case), of the slowest of the modes below 3 times the first bending frequency (the first
-bending mode and the integral's, which carry the tip's response to the spin-up) whose eigenvector lies mainly
-in the lateral coordinates or the integral state; the axial modes, which the law does not act on, are left
-out. (The average, not the worst case: with the seed layout's stiff layers the first mode is nearly
-uncontrollable, 3e-5 of the coupling of the layers' static shape, and no gain changes its decay.) Ties go to
-the larger k_I. Known weakness: the integral's own mode decays at about -k_I and is in the band, so on this
-grid the objective is capped by k_I (0.3 1/s for the seed layout); a search that scores the integral's mode
-apart would find faster feedback. The exact zero-order-hold discretisation of the continuous plant is printed
+bending mode, which carries the tip's response to the spin-up and to disturbances) whose eigenvector lies
+mainly in the lateral coordinates, apart from the integral's own mode (eigenvector mainly in the integral and
+q_s-delay states: it decays at about -k_I whatever the feedback); every lateral mode must stay stable with the
+feedback scaled by 0.3 and by MODE_MARGIN_UP = 3 (saturation lowers the effective gain; the factor 3 upward
+is the margin against model error, which the Monte Carlo of docs/control.md measures). The axial modes,
+which the law does not act on, are left out. Stage 1 searches uniform lateral gains, stage 2 the weights of
+coordinates 2..n over the whole s_d grid (a high rate gain on the first coordinate, the structure's first
+mode in the patch basis, needs low weights on the others). ``--objective band`` is the first tuning: the
+same band with the integral's mode in it and the margin 1.3; that objective is capped by k_I (0.3 1/s for
+the seed layout), so it left the first mode of seed-appendix at its own decay (tau 2.9 s; docs/control.md,
+"Disturbances"). Ties go to the larger k_I. The exact zero-order-hold discretisation of the continuous plant is printed
 beside it (it differs from Newmark's only for modes near the Nyquist frequency).
 """
 from __future__ import annotations
@@ -49,6 +52,8 @@ LAYOUTS = {
 }
 H = 1e-3
 MARGIN_SCALES = (0.3, 1.3)  # the feedback must stay stable scaled by these (saturation lowers the gain)
+#: objective "mode" (default): the upward margin (module docstring, "Objective")
+MODE_MARGIN_UP = 3.0
 
 
 def newmark_map(M, C, K, B, h):
@@ -96,9 +101,11 @@ class Case:
         self.tip = qs.tip
         self.K_pinv = np.linalg.pinv(model.K_pea)
 
-    def decay(self, K_D, KL, k_I, rho=0.0, which="newmark", band=False):
+    def decay(self, K_D, KL, k_I, rho=0.0, which="newmark", band=False, skip_integral=False):
         """Slowest decay rate (1/s; < 0 decays) of the lateral and integral modes of the closed loop (with
-        ``band``: only those below ``self.band`` rad/s, the first bending mode and the integral's)."""
+        ``band``: only those below ``self.band`` rad/s, the first bending mode and the integral's; with
+        ``skip_integral``: not the integral's own mode, whose eigenvector lies mainly in the integral state and
+        the q_s-delay state)."""
         Ad, Bd = self.maps[which]
         m, h = self.m, H
         KD = np.diag(K_D + rho)
@@ -129,6 +136,8 @@ class Case:
                 continue  # the q_s-delay state (xi1) alone at k_I = 0
             if band and abs(np.angle(z)) / h > self.band:
                 continue
+            if skip_integral and np.linalg.norm(v[2 * m:]) ** 2 > 0.5 * np.linalg.norm(v) ** 2:
+                continue
             worst = max(worst, math.log(abs(z)) / h)
         return worst
 
@@ -142,7 +151,8 @@ AXIAL = (1e-9, 1e-9)  # K_D, K_D Lambda on the stretch coordinates: the law leav
 GRID = {  # stage 1: uniform lateral gains (collocated on the layers); stage 2: the weights near the best
     "s_d": tuple(10.0 ** np.arange(-2.0, 6.01, 0.5)),  # N s/m (the patch basis needs ~1e4 times the seed's)
     "s_p": (1e-6,) + tuple(10.0 ** np.arange(-1.0, 7.01, 0.5)),  # N/m
-    "a": (0.1, 0.3, 1.0, 3.0, 10.0),  # weights of lateral coordinates 2..n relative to the first
+    "a": (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0),  # weights of lateral coordinates 2..n relative to the first
+    "a_band": (0.1, 0.3, 1.0, 3.0, 10.0),  # the same for --objective band (its first grid)
     "k_I": (0.3, 1.0, 3.0, 10.0, 30.0),  # 1/s
 }
 
@@ -153,17 +163,24 @@ def gains(n: int, s_d: float, s_p: float, weights) -> tuple[np.ndarray, np.ndarr
     return np.r_[np.full(n, AXIAL[0]), s_d * w], np.r_[np.full(n, AXIAL[1]), s_p * w]
 
 
-def search(layout: str, rho_max: float = 0.03, n: int = 3, basis: str = "auto", verbose: bool = True):
+OBJECTIVES = ("mode", "band")
+
+
+def search(layout: str, rho_max: float = 0.03, n: int = 3, basis: str = "auto", verbose: bool = True,
+           objective: str = "mode"):
     cases = cases_of(layout, n, basis)
     best = None
+    scales = (MARGIN_SCALES[0], MODE_MARGIN_UP) if objective == "mode" else MARGIN_SCALES
+    skip = objective == "mode"
 
     def consider(s_d, s_p, weights, k_I):
         nonlocal best
         K_D, KL = gains(n, s_d, s_p, weights)
-        margin = max(c.decay(f * K_D, f * KL, k_I) for c in cases for f in MARGIN_SCALES)
-        if margin >= 0.0:  # not stable for every feedback scaling of MARGIN_SCALES
+        margin = max(c.decay(f * K_D, f * KL, k_I) for c in cases for f in scales)
+        if margin >= 0.0:  # not stable for every feedback scaling of the margin scales
             return
-        worst = float(np.mean([max(c.decay(K_D, KL, k_I, rho, band=True) for rho in (0.0, rho_max)) for c in cases]))
+        worst = float(np.mean([max(c.decay(K_D, KL, k_I, rho, band=True, skip_integral=skip)
+                                   for rho in (0.0, rho_max)) for c in cases]))
         key = (round(worst, 3), -k_I)
         if verbose:
             print(f"s_d {s_d:8.3g}  s_p {s_p:8.3g}  weights {weights}  k_I {k_I:5g}: mean decay rate "
@@ -177,11 +194,15 @@ def search(layout: str, rho_max: float = 0.03, n: int = 3, basis: str = "auto", 
     if best is None:
         raise SystemExit(f"no stable candidate on the grid for layout {layout}")
     _, s_d0, s_p0, _, _, _, _ = best
-    for f_d, f_p, weights, k_I in itertools.product((0.5, 1.0, 2.0), (0.5, 1.0, 2.0),
-                                                    itertools.product(GRID["a"], repeat=n - 1), GRID["k_I"]):
-        consider(f_d * s_d0, f_p * s_p0, weights, k_I)
+    # stage 2: the weights, with s_d near the best (objective "band") or over its whole grid ("mode": a high rate
+    # gain on the first coordinate needs low weights on the others, which stage 1's uniform gains cannot show)
+    s_ds = GRID["s_d"] if objective == "mode" else tuple(f * s_d0 for f in (0.5, 1.0, 2.0))
+    for s_d, f_p, weights, k_I in itertools.product(s_ds, (0.5, 1.0, 2.0),
+                                                    itertools.product(GRID["a" if skip else "a_band"], repeat=n - 1),
+                                                    GRID["k_I"]):
+        consider(s_d, f_p * s_p0, weights, k_I)
     _, s_d, s_p, weights, k_I, K_D, KL = best
-    zoh = float(np.mean([c.decay(K_D, KL, k_I, 0.0, "zoh", band=True) for c in cases]))
+    zoh = float(np.mean([c.decay(K_D, KL, k_I, 0.0, "zoh", band=True, skip_integral=skip) for c in cases]))
     return {"s_d": s_d, "s_p": s_p, "weights": weights, "k_I": k_I, "K_D": K_D, "Lambda": KL / K_D,
             "mean_decay": best[0][0], "mean_decay_zoh": zoh, "basis": cases[0].basis}
 
@@ -192,9 +213,13 @@ def main(argv=None) -> int:
     parser.add_argument("--rho-max", type=float, default=0.03, help="largest robust-term gain (mu_max[0])")
     parser.add_argument("--basis", default="auto", help="trial-function basis of the gains (default auto: patch)")
     parser.add_argument("--modes", type=int, default=3, help="trial functions per field n (default 3)")
+    parser.add_argument("--objective", choices=OBJECTIVES, default="mode",
+                        help="mode (default): the slowest band mode apart from the integral's, upward margin "
+                             f"{MODE_MARGIN_UP:g}; band: the slowest band mode with the integral's, margin "
+                             f"{MARGIN_SCALES[1]:g} (the first tuning, capped by k_I)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    r = search(args.layout, args.rho_max, args.modes, args.basis, verbose=not args.quiet)
+    r = search(args.layout, args.rho_max, args.modes, args.basis, verbose=not args.quiet, objective=args.objective)
     print(f"\nlayout {args.layout} ({r['basis']} basis): s_d = {r['s_d']:g}, s_p = {r['s_p']:g}, "
           f"weights {r['weights']}, "
           f"k_I = {r['k_I']:g} 1/s; mean decay rate "
