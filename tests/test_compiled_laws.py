@@ -43,16 +43,18 @@ def feedforward_gains():
 
 
 class Lockstep:
-    """A law for run_monolithic: the numpy law closes the loop, the compiled one sees the same inputs."""
+    """A law for run_monolithic: the numpy law ``ref`` closes the loop; the ``others`` see the same inputs."""
 
-    def __init__(self, ref, other, hub: bool):
-        self.ref, self.other, self.needs_hub, self.n_channels = ref, other, hub, ref.n_channels
-        self.diff = self.peak = 0.0
+    def __init__(self, ref, *others, hub: bool):
+        self.ref, self.others, self.needs_hub, self.n_channels = ref, others, hub, ref.n_channels
+        self.diff = [0.0] * len(others)  # max |v_a(other) - v_a(ref)| over the run
+        self.pair = 0.0  # max |v_a(others[0]) - v_a(others[1])|, if there are two
+        self.peak = 0.0
         self.active: set[str] = set()
 
     def reset(self, t0=0.0):
-        self.ref.reset(t0)
-        self.other.reset(t0)
+        for law in (self.ref, *self.others):
+            law.reset(t0)
 
     def output(self, q, qd, *hub):
         ref = self.ref
@@ -67,16 +69,48 @@ class Lockstep:
                 self.active.add("projection")
             if ref.xi != 0.0:
                 self.active.add("integral")
-        a, b = ref.output(q, qd, *hub), self.other.output(q, qd, *hub)
+        a = ref.output(q, qd, *hub)
+        others = [law.output(q, qd, *hub) for law in self.others]
         if np.max(np.abs(a)) == ref.v_max:
             self.active.add("saturation")
-        self.diff = max(self.diff, float(np.max(np.abs(a - b))))
+        self.diff = [max(d, float(np.max(np.abs(a - b)))) for d, b in zip(self.diff, others)]
+        if len(others) == 2:
+            self.pair = max(self.pair, float(np.max(np.abs(others[0] - others[1]))))
         self.peak = max(self.peak, float(np.max(np.abs(a))))
         return a
 
     def advance(self, t_new, q, qd, *hub):
-        self.ref.advance(t_new, q, qd, *hub)
-        self.other.advance(t_new, q, qd, *hub)
+        for law in (self.ref, *self.others):
+            law.advance(t_new, q, qd, *hub)
+
+
+class EliminationModel(QuasiStaticModel):
+    """The nominal model with the 6 x 6 solve done as feedforward.h's dense_solve does it (Gaussian elimination
+    with partial pivoting, the same operations in the same order) instead of LAPACK's dgesv."""
+
+    def solve(self, Omega, Omega_dot):
+        Om, Omd = Omega, Omega_dot
+        A = self.K[0] + Om * self.K[1] + (Om * Om) * self.K[2] + Omd * self.K[3]
+        B = np.empty_like(self._rhs)
+        B[:, 0] = self.P[0] + Om * self.P[1] + (Om * Om) * self.P[2] + Omd * self.P[3]
+        B[:, 1:] = self.K_pea
+        n, r = B.shape
+        for k in range(n):
+            p = k + int(np.argmax(np.abs(A[k:, k])))  # the first of equal magnitudes, as the C loop
+            if p != k:
+                A[[k, p]], B[[k, p]] = A[[p, k]], B[[p, k]]
+            for i in range(k + 1, n):
+                f = A[i, k] / A[k, k]
+                if f != 0.0:
+                    A[i, k + 1:] -= f * A[k, k + 1:]
+                    B[i] -= f * B[k]
+        for k in range(n - 1, -1, -1):
+            for j in range(r):
+                x = B[k, j]
+                for i in range(k + 1, n):
+                    x -= A[k, i] * B[i, j]
+                B[k, j] = x / A[k, k]
+        return B[:, 0], B[:, 1:], float(self.tip @ B[:, 0]), self.tip @ B[:, 1:]
 
 
 def assert_states_agree(a: dict, b: dict):
@@ -90,15 +124,22 @@ def assert_states_agree(a: dict, b: dict):
 
 @pytest.mark.parametrize("stiff", [False, True], ids=["seed-appendix", "full"])
 def test_default_law_agrees_over_a_closed_loop(lib, stiff):
+    """The C law against the numpy law with the same elimination: <= 1e-12 of the peak voltage (the same law, op
+    for op, up to the order of a few sums). Against the numpy law with LAPACK's solve: <= 1e-11. The law amplifies
+    round-off in the quasi-static state q_s by K_D_dev / h (~1e8 N/m with the seed layout's lateral K_D_dev =
+    1e5 N s/m) through qd_s = (q_s - q_s,prev) / h, so equally valid solves differ by ~1e-12 of the peak already
+    (measured: numpy's solve against inv(K) @ rhs 2.3e-12, against the elimination 1.7e-12, seed-appendix)."""
     model = plant(stiff)
     qs = QuasiStaticModel.from_model(model)
+    same = EliminationModel(qs.K, qs.P, qs.K_pea, qs.tip)
     ref = FeedforwardAdaptiveRobustLaw(qs, V_MAX, **feedforward_gains())
     fast = make_law(FeedforwardAdaptiveRobustLaw, qs, V_MAX, **feedforward_gains())
     assert type(fast) is CompiledFeedforwardLaw
-    loop = Lockstep(ref, fast, hub=True)
+    loop = Lockstep(ref, fast, FeedforwardAdaptiveRobustLaw(same, V_MAX, **feedforward_gains()), hub=True)
     run_monolithic(None, loop, model=model, stop_time=3.0, step=1e-3)
     assert loop.active >= {"saturation", "budget or slew", "slew", "projection", "integral"}
-    assert loop.diff <= 1e-12 * loop.peak, (loop.diff, loop.peak)
+    assert loop.pair <= 1e-12 * loop.peak, (loop.pair, loop.peak)
+    assert loop.diff[0] <= 1e-11 * loop.peak, (loop.diff, loop.peak)
     assert_states_agree(ref.get_state(), fast.get_state())
 
 
@@ -110,7 +151,7 @@ def test_seed_and_pd_laws_agree_over_a_closed_loop(lib, cls, compiled_cls):
     loop = Lockstep(cls(model.K_pea, V_MAX, basis="patch"), fast, hub=False)
     run_monolithic(None, loop, model=model, stop_time=2.0, step=1e-3)
     assert "saturation" in loop.active
-    assert loop.diff <= 1e-12 * loop.peak, (loop.diff, loop.peak)
+    assert loop.diff[0] <= 1e-12 * loop.peak, (loop.diff, loop.peak)
     assert_states_agree(loop.ref.get_state(), fast.get_state())
 
 
