@@ -7,6 +7,10 @@ All three take the plant's outputs by the plant's names (``q1[k]``, ``q2[k]``, `
 
 The actuator matrix comes from the controller's own nominal plant parameters (same names as the plant's,
 so a master can set both consistently, or set them differently to study model error).
+
+The laws of AdaptiveRobustController and PDController are made by ``fmu_controller.kernel.make_law``: evaluated by
+the native controllers' C where the library is built (bundled by pipe-cosim build), else by numpy (a warning
+says why). With a compiled law the FMU puts its checked inputs straight into the law's block.
 """
 from __future__ import annotations
 
@@ -352,9 +356,8 @@ class AdaptiveRobustControllerSlave(ControllerSlave):
         params = plant_parameters(v, self.nominal)
         return compiled_law(
             FeedforwardAdaptiveRobustLaw, nominal_quasi_static(params, self.n_modes, self.basis), params.v_max,
-            K_D=self._vec("K_D_dev", m),
-            Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3), epsilon0=v["epsilon0"],
-            K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
+            K_D=self._vec("K_D_dev", m), Lambda=self._vec("Lambda_dev", m), gamma=self._vec("gamma", 3),
+            epsilon0=v["epsilon0"], K_epsilon=v["K_epsilon"], mu0=self._vec("mu0", 3), k_I=v["k_I"], feedforward=bool(v["feedforward"]),
             v_fb_max=min(v["v_fb_max"], params.v_max), k_leak=v["k_leak"], mu_max=self._vec("mu_max", 3),
             eps_min=v["eps_min"], slew=v["slew"])
 
