@@ -196,7 +196,7 @@ def _harness(ssp_file, stop, master, tmp_path):
 
 
 @pytest.mark.skipif(sys.version_info < (3, 11), reason="libcosimpy (test extra) has wheels for Python >= 3.11 only")
-def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file, tmp_path, monkeypatch):
+def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file, fmu_dir, tmp_path, monkeypatch):
     stop = 0.5
     lc = _libcosim(ssp_file, stop, 10)  # every 10 steps = the harness's 10 ms output interval
     assert len(lc["time"]) == 50 and lc["time"][-1] == pytest.approx(stop)
@@ -207,11 +207,17 @@ def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file
     for name in ("tip_lateral", "tip_axial"):
         assert np.max(np.abs(lc[name] - ref[name][1:])) <= 1e-12 * np.max(np.abs(ref[name]))
     # the harness's Jacobi feeds the controller's v_a(q(t_k)) through in the same step; libcosim one step later.
-    # The default law cancels the quasi-static deflection (what is left is a few um), so the one-step delay of
-    # its feedforward is a large part of what is left: between 1e-5 and 1 of it, not the old law's 1e-2
+    # The default law cancels nearly all of the quasi-static deflection (what is left is a few um, and less the
+    # better the law), so the delay's effect is measured against what the controller acts on, the uncontrolled
+    # twin's deflection over the same 0.5 s: visible (> 1e-5 of it) and a perturbation of the control effort of
+    # order omega h (0.035 at the second bending mode, 35 rad/s, h = 1 ms): below 0.1 of it
     jac = _harness(ssp_file, stop, "jacobi", tmp_path)
-    lag = np.max(np.abs(lc["tip_lateral"] - jac["tip_lateral"][1:])) / scale
-    assert 1e-5 < lag < 1.0, lag
+    twin = load()[load()[CASE].twin].with_(stop_time=stop)
+    passive = run_scenario(twin, fmu_dir / "RotatingPipe.fmu", fmu_dir / "PassiveController.fmu", tmp_path / "twin",
+                           progress=False)
+    assert passive.error is None, passive.error
+    lag = np.max(np.abs(lc["tip_lateral"] - jac["tip_lateral"][1:])) / np.max(np.abs(passive.series["tip_lateral"]))
+    assert 1e-5 < lag < 0.1, lag
 
     # what is left (round-off) is libcosim's time in integer nanoseconds: with its time points
     # (t = n_ns / 1e9, h = t_next - t) the harness's delayed Jacobi is bit-identical to libcosim
