@@ -15,7 +15,7 @@ from harness.cli import build_parser, main
 from harness.cosim.recorder import read_csv
 from harness.studies.metrics import KEYS, TWIN_KEYS
 from harness.sweep.execute import execute
-from harness.sweep.plan import STABILITY_KEYS, TABLE, plan_sweep
+from harness.sweep.plan import FMU_COLUMNS, STABILITY_KEYS, TABLE, plan_sweep
 from harness.sweep.table import read_table
 
 CASE = "appendix-w1-u0.5-ar"
@@ -44,7 +44,9 @@ def single_run(capsys, tmp_path, fmu_dir, sets, scenario=CASE, extra=()):
 
 
 def sweep(capsys, *args):
-    code = main(["sweep", "--no-progress", *args])
+    """``pipe-cosim sweep`` on the Python FMUs (compared with `pipe-cosim run --fmus python`, equal); the native
+    sweep is tests/test_sweep_native.py's."""
+    code = main(["sweep", "--no-progress", *(() if "--fmus" in args else ("--fmus", "python")), *args])
     out, err = capsys.readouterr()
     return code, out, err
 
@@ -63,7 +65,8 @@ def test_grid_on_two_workers_equals_single_runs_and_reruns_skip(capsys, fmu_dir,
     assert "on 2 Dask worker(s) (LocalCluster)" in err
     rows = read_table(out / TABLE)
     header = (out / TABLE).read_text().splitlines()[0].split(",")
-    assert header == ["point_id", "omega", "U", *KEYS, "oscillation_growth_rate", "stable", "status", "error"]
+    assert header == ["point_id", "omega", "U", *KEYS, "oscillation_growth_rate", "stable", *FMU_COLUMNS, "status",
+                      "error"]
     assert sorted((r["omega"], r["U"]) for r in rows) == [(1.0, 0.5), (1.0, 1.0), (2.0, 0.5), (2.0, 1.0)]
     # 1 s runs end before the 8 s spin-up does: no post-spin-up window, so the stability columns stay empty
     assert all(math.isnan(r["oscillation_growth_rate"]) and math.isnan(r["stable"]) for r in rows)
@@ -115,7 +118,7 @@ def test_monte_carlo_perturbs_the_plant_only_and_matches_single_runs(capsys, fmu
 def test_monte_carlo_draws_are_reproducible_and_bounded(fmu_dir, tmp_path):
     def plan(*extra):
         args = build_parser().parse_args(["sweep", "--uncertain", "rho_fluid=10%", "--uncertain", "EI=5%",
-                                          "--fmu-dir", fmu_dir, "--out", str(tmp_path), *extra])
+                                          "--fmu-dir", fmu_dir, "--out", str(tmp_path), "--fmus", "python", *extra])
         return plan_sweep(args)
 
     a, b = plan("--samples", "20", "--seed", "3"), plan("--samples", "30", "--seed", "3")
@@ -134,7 +137,8 @@ def test_a_factor_range_is_drawn_log_uniformly_and_leaves_the_other_draws_alone(
 
     def plan(*extra):
         args = build_parser().parse_args(["sweep", "--samples", "400", "--uncertain", "EI=10%", "--set",
-                                          "damping_beta=1e-4", "--fmu-dir", fmu_dir, "--out", str(tmp_path), *extra])
+                                          "damping_beta=1e-4", "--fmu-dir", fmu_dir, "--out", str(tmp_path),
+                                          "--fmus", "python", *extra])
         return plan_sweep(args)
 
     a, b = plan(), plan("--uncertain", "damping_beta=x0.5..2")
@@ -156,7 +160,7 @@ def test_failing_point_is_recorded_and_the_sweep_goes_on(capsys, fmu_dir, tmp_pa
     assert code == 0, err
     header = (out / TABLE).read_text().splitlines()[0].split(",")
     assert header == ["point_id", "U", *[k for k in KEYS if k not in TWIN_KEYS], "oscillation_growth_rate", "stable",
-                      "status", "error"]
+                      *FMU_COLUMNS, "status", "error"]
     ok, failed = read_table(out / TABLE)
     assert ok["U"] == 0.5 and ok["status"] == "ok" and ok["error"] == "" and ok["lateral_peak"] > 0
     assert failed["U"] == 40.0 and failed["status"] == "failed"
@@ -177,7 +181,7 @@ def test_a_worker_killed_mid_sweep_costs_only_time(fmu_dir, tmp_path):
     from dask.distributed import Client, LocalCluster
 
     args = build_parser().parse_args(["sweep", "--grid", "U=0.2:0.8:4", "--stop", STOP, "--fmu-dir", fmu_dir,
-                                      "--out", str(tmp_path)])
+                                      "--out", str(tmp_path), "--fmus", "python"])
     plan = plan_sweep(args)
     killed = {}
     results = {}

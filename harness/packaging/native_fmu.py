@@ -296,8 +296,9 @@ def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "lin
 
 
 def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None = None, compiler: str | None = None,
-                     source_root: Path | None = None, win64_compiler: str | None = None) -> Path:
-    """Build one native FMU into out_dir/<model>.fmu and return its path."""
+                     source_root: Path | None = None, win64_compiler: str | None = None, win64: bool = True) -> Path:
+    """Build one native FMU into out_dir/<model>.fmu and return its path (``win64=False``: the linux64 binary only,
+    no mingw-w64 cross-build; e.g. a sweep's plant variant, which runs on this machine)."""
     if model not in MODELS:
         raise NativeBuildError(f"model {model!r} is not accepted; accepted: {', '.join(MODELS)}")
     cc = find_compiler(compiler)
@@ -349,7 +350,7 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
         includes = [gen, *[source_root / d for d in INCLUDE_DIRS], fmi_include()]
         so = compile_binary(sources, includes, Path(tmp) / f"{model}.so", cc)
         dll = None
-        win_cc = win64_compiler or shutil.which("x86_64-w64-mingw32-gcc")
+        win_cc = (win64_compiler or shutil.which("x86_64-w64-mingw32-gcc")) if win64 else None
         if win_cc:
             dll = compile_binary(sources, includes, Path(tmp) / f"{model}.dll", win_cc, target="win64")
         binaries = {f"binaries/linux64/{model}.so": so}
@@ -385,7 +386,7 @@ def write_fmu_archive(target: Path, model_description: str, documentation: str, 
 
 
 def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, settings: dict | None = None,
-                      compiler: str | None = None) -> list[Path]:
+                      compiler: str | None = None, win64: bool = True) -> list[Path]:
     names = list(models or MODELS)
     settings = dict(settings or {})
     known = set()
@@ -399,7 +400,7 @@ def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, sett
     for model in names:
         slave = python_slave(model, n_modes)
         mine = {k: v for k, v in settings.items() if k in slave.port}  # --set applies where the name exists
-        built.append(build_native_fmu(model, out_dir, n_modes, mine, compiler))
+        built.append(build_native_fmu(model, out_dir, n_modes, mine, compiler, win64=win64))
     return built
 
 

@@ -105,3 +105,76 @@ def build_variants(out: Path, args, build, validate, label: str, known: set[str]
                 print(f"    {p}")
             status = max(status, 1 if problems else 0)
     return status
+
+
+# -- variants built on demand (pipe-cosim run's FMUChooser.variant, pipe-cosim sweep's workers) ----------------
+def variant_key(model: str, compiled: dict) -> str:
+    """The folder name ``<Model>-<hash>`` of the variant of ``model`` built with ``compiled`` (values as floats where
+    they are numbers): the same values give the same folder, so a variant is built once and shared by every run
+    and sweep point that needs it."""
+    import hashlib
+
+    key = (model, tuple(sorted(compiled.items())))
+    return f"{model}-{hashlib.sha1(repr(key).encode()).hexdigest()[:10]}"
+
+
+def variant_path(native_dir, model: str, compiled: dict) -> Path:
+    """``<native_dir>/variants/<Model>-<hash>/<Model>.fmu``."""
+    return Path(native_dir) / "variants" / variant_key(model, compiled) / f"{model}.fmu"
+
+
+def ensure_variant(native_dir, model: str, compiled: dict, win64: bool = True, fresh_after: float = 0.0,
+                   build=None) -> tuple[Path, float]:
+    """The variant of ``model`` built with ``compiled`` (``variant_path``), built when missing or older than
+    ``fresh_after`` (a time stamp: the newest source it is built from); returns (path, seconds spent building, 0
+    when it existed). ``win64=False`` builds the linux64 binary only (a sweep's variant runs here).
+
+    Safe when several processes want the same variant at once: each builds into a temporary folder beside it and
+    moves the finished FMU into place with one atomic ``os.replace``, under a per-variant lock file (``fcntl``; a
+    process that waited for the lock finds the winner's FMU and builds nothing). Without the lock (a file system
+    that has none), two builds may run, and the second replaces the first by an identical FMU, never half a file.
+    ``build(out_dir, settings, win64)`` builds the FMU into ``out_dir`` (default: ``build_native_fmus``);
+    ``BuildError`` when that fails."""
+    import os
+    import shutil
+    import tempfile
+    import time
+
+    path = variant_path(native_dir, model, compiled)
+
+    def fresh() -> bool:
+        try:
+            return path.stat().st_mtime >= fresh_after
+        except FileNotFoundError:
+            return False
+
+    if fresh():
+        return path, 0.0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = None
+    try:
+        import fcntl
+
+        lock = open(path.parent.parent / f".{path.parent.name}.lock", "w")
+        fcntl.flock(lock, fcntl.LOCK_EX)
+    except (ImportError, OSError):
+        pass
+    try:
+        if fresh():  # another process built it while this one waited for the lock
+            return path, 0.0
+        if build is None:
+            from harness.packaging.native_fmu import build_native_fmus
+
+            def build(out_dir, settings, win64):
+                return build_native_fmus(out_dir, 3, [model], settings=settings, win64=win64)
+        t0 = time.perf_counter()
+        tmp = Path(tempfile.mkdtemp(prefix=f".build-{path.parent.name}-", dir=path.parent.parent))
+        try:
+            build(tmp, dict(compiled), win64)
+            os.replace(tmp / path.name, path)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return path, time.perf_counter() - t0
+    finally:
+        if lock is not None:
+            lock.close()  # releases the lock

@@ -20,7 +20,6 @@ scenario naming a .fmu is used as given.
 """
 from __future__ import annotations
 
-import hashlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,21 +55,26 @@ def _parameters(scenario, settings, role: str) -> dict:
     return out
 
 
-def _stale(model: str, path: Path) -> bool:
-    """True if a native FMU is older than the sources it is built from: its C files and headers, and the Python
-    packages whose data it compiles in (the kernel tensors, the nominal actuator matrix)."""
+def sources_mtime(model: str) -> float:
+    """The newest modification time of the sources a native FMU of ``model`` is built from: its C files and
+    headers, and the Python packages whose data it compiles in (the kernel tensors, the nominal actuator matrix);
+    0 for an installed copy without its sources (nothing to compare with)."""
     from harness.packaging.build import MODELS, default_source_root
     from harness.packaging.native_fmu import _headers, model_sources
 
     try:
         root = default_source_root()
-    except Exception:  # an installed copy without its sources: nothing to compare with
-        return False
+    except Exception:
+        return 0.0
     files = model_sources(model, root) + _headers(root)
     files += [f for pkg in MODELS[model].packages for f in (root / pkg).rglob("*")
               if f.suffix in (".py", ".json") and "__pycache__" not in f.parts]
-    newest = max((f.stat().st_mtime for f in files if f.is_file()), default=0.0)
-    return newest > path.stat().st_mtime
+    return max((f.stat().st_mtime for f in files if f.is_file()), default=0.0)
+
+
+def _stale(model: str, path: Path) -> bool:
+    """True if a native FMU is older than the sources it is built from (``sources_mtime``)."""
+    return sources_mtime(model) > path.stat().st_mtime
 
 
 class FMUChooser:
@@ -113,23 +117,24 @@ class FMUChooser:
 
     def variant(self, model: str, compiled: dict) -> Path | str:
         """dist/native/variants/<Model>-<hash>/<Model>.fmu, the native FMU built with ``compiled`` (as
-        ``pipe-cosim build --native --set NAME=VALUE ...``), built when missing; or the reason it cannot be."""
+        ``pipe-cosim build --native --set NAME=VALUE ...``), built when missing or older than its sources
+        (``variants.ensure_variant``, shared with pipe-cosim sweep's workers); or the reason it cannot be."""
         key = (model, tuple(sorted(compiled.items())))
         if key in self._native:
             return self._native[key]
-        digest = hashlib.sha1(repr(key).encode()).hexdigest()[:10]
-        path = self.fmu_dir / "native" / "variants" / f"{model}-{digest}" / f"{model}.fmu"
-        if not path.is_file():
-            from harness.packaging.metadata import BuildError
-            from harness.packaging.native_fmu import build_native_fmus
+        from harness.packaging.metadata import BuildError
+        from harness.packaging.variants import ensure_variant, variant_path
 
-            sets = " ".join(f"--set {k}={v:g}" for k, v in sorted(compiled.items()))
+        sets = " ".join(f"--set {k}={v:g}" for k, v in sorted(compiled.items()))
+        path = variant_path(self.fmu_dir / "native", model, compiled)
+        fresh_after = sources_mtime(model)
+        if not (path.is_file() and path.stat().st_mtime >= fresh_after):
             print(f"pipe-cosim run: building the native variant {path} ({sets}) ...", file=sys.stderr)
-            try:
-                build_native_fmus(path.parent, 3, [model], settings=dict(compiled))
-            except BuildError as exc:
-                self._native[key] = f"no native {model} variant with {sets} ({exc})"
-                return self._native[key]
+        try:
+            path, _ = ensure_variant(self.fmu_dir / "native", model, compiled, fresh_after=fresh_after)
+        except BuildError as exc:
+            self._native[key] = f"no native {model} variant with {sets} ({exc})"
+            return self._native[key]
         self._native[key] = path
         return path
 

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from harness.errors import HarnessError
+from harness.studies.fmu_choice import CHOICES
 from harness.sweep.execute import execute, open_client, write_manifest
 from harness.sweep.figures import summary_text, write_figures
 from harness.sweep.plan import TABLE, SweepError, Targets, plan_sweep
@@ -41,6 +42,9 @@ def run_sweep_command(args) -> int:
                 raise SweepError("--stability-map needs the project's plant (RotatingPipe): it linearises "
                                  "fmu_plant's model")
         out = Path(args.out)
+        if plan.fmus is not None:
+            for note in plan.fmus.notes:
+                print(f"pipe-cosim sweep: {note}", file=sys.stderr)
         if not args.stability_map:
             write_manifest(plan, out, argv)
             ResultTable(out / TABLE, plan.columns).close()  # a table of other columns: error before any work
@@ -87,6 +91,8 @@ def run_sweep_command(args) -> int:
     print(text)
     print(f"\n{summary.ok + summary.failed} point(s) run ({summary.skipped} already in the table) in "
           f"{summary.wall_time:.1f} s wall ({rate:.3g} points/s) -> {out / TABLE}")
+    if summary.fmus:
+        print(summary.fmu_text())
     return 0
 
 
@@ -117,6 +123,11 @@ def add_sweep_arguments(parser) -> None:
                         help="output folder: sweep.csv, sweep.json, summary.md, figures (default results/sweep/)")
     parser.add_argument("--fmu-dir", default="dist", metavar="DIR",
                         help="folder of the project's FMUs, built there when missing (default dist/)")
+    parser.add_argument("--fmus", choices=CHOICES, default="native",
+                        help="the project's FMUs to run on, as for pipe-cosim run: native (dist/native/, plain C; the "
+                             "default; a point whose plant values differ in a compiled-in parameter such as EI runs "
+                             "on a native variant built for its values in the workers) or python (dist/); an FMU "
+                             "the native set cannot give runs on the Python FMUs, with the reason")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
                         help="worker processes of the embedded LocalCluster (default: one per core)")
     parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.sweep.plan import SweepPlan
+from harness.sweep.table import error_summary
 
 
 # -- figures and summary ------------------------------------------------------------------------------------
@@ -109,7 +110,7 @@ def summary_text(plan: SweepPlan, rows: list[dict], worst: int = 5) -> str:
             lines.append("  " + "  ".join(f"{r[c]:>12.6g}" if c != "point_id" else f"{r[c]:>16}"
                                           for c in ["point_id"] + pcols + [metric]))
     for r in failed[:worst]:
-        first = r["error"].splitlines()[0] if r["error"] else ""
+        first = error_summary(r["error"])
         lines.append(f"failed {r['point_id']}: " + ", ".join(f"{c} = {r[c]:g}" for c in plan.parameter_columns)
                      + f": {first}")
     return "\n".join(lines)

@@ -23,6 +23,8 @@ TABLE = "sweep.csv"
 MANIFEST = "sweep.json"
 STABILITY_TABLE = "stability.csv"
 STATUS_COLUMNS = ("status", "error")
+#: which FMUs a point ran on (native, python, native + python), the plant FMU of the case, why any is Python
+FMU_COLUMNS = ("fmus", "plant_fmu", "fmu_notes")
 STABILITY_KEYS = ("max_real_part", "stable", "critical_frequency_hz", "critical_kind", "unstable_modes",
                   "equilibrium_tip_lateral", "tip_over_length")
 #: |equilibrium tip deflection| / L above which a map cell is hatched: the model keeps the foreshortening to
@@ -162,6 +164,7 @@ class PointTask:
     twin_controller: str | None
     settings: tuple
     keep_timeseries: bool = False
+    fmus: tuple = ()  # ((role, harness.sweep.fmus.FMURef), ...): the FMUs of the point (empty: the paths above)
 
 
 @dataclass
@@ -179,6 +182,7 @@ class SweepPlan:
     base_key: str
     keep_timeseries: bool = False
     description: dict = field(default_factory=dict)
+    fmus: object = None  # harness.sweep.fmus.SweepFMUs (None: the Python FMUs of ``paths``, e.g. a stability map)
 
     @property
     def parameter_columns(self) -> list[str]:
@@ -187,13 +191,14 @@ class SweepPlan:
     @property
     def columns(self) -> list[str]:
         return (["point_id"] + self.parameter_columns + list(self.metric_keys) + list(metrics_mod.STABILITY_KEYS)
-                + list(STATUS_COLUMNS))
+                + list(FMU_COLUMNS) + list(STATUS_COLUMNS))
 
     def task(self, p: Point) -> PointTask:
         s, t = self.scenario, self.twin
         return PointTask(p.id, s, t, self.paths[s.plant], self.paths[s.controller],
                          self.paths[t.controller] if t is not None else None,
-                         tuple(self.settings) + p.settings, self.keep_timeseries)
+                         tuple(self.settings) + p.settings, self.keep_timeseries,
+                         self.fmus.refs(p.settings) if self.fmus is not None else ())
 
     def row(self, p: Point, result: dict) -> dict:
         row = {"point_id": p.id, **({"sample": p.sample} if self.samples else {}), **dict(p.values)}
@@ -203,6 +208,9 @@ class SweepPlan:
         stability = result.get("stability") or {}
         for k in metrics_mod.STABILITY_KEYS:
             row[k] = stability.get(k)
+        row["fmus"] = result.get("fmus", "")
+        row["plant_fmu"] = result.get("plant_fmu", "")
+        row["fmu_notes"] = "; ".join(result.get("fmu_notes") or ())
         row["status"] = "failed" if result.get("error") else "ok"
         row["error"] = result.get("error") or ""
         return row
@@ -398,6 +406,14 @@ def plan_sweep(args) -> SweepPlan:
     plant_changes = bool(targets.project_plant)
     description = {"scenario": _fields(base), "twin": _fields(twin) if twin else None,
                    "fmus": {k: str(v) for k, v in sorted(paths.items())}, "settings": [list(s) for s in settings]}
+    fmus = None
+    mode = getattr(args, "fmus", "python")
+    if not getattr(args, "stability_map", False):
+        from harness.sweep.fmus import SweepFMUs
+
+        fmus = SweepFMUs(base, twin, settings, Path(args.fmu_dir), mode, fmu_path)
+        if mode != "python":  # the Python sweep's ids stay those of the sweeps made before --fmus existed
+            description["fmu_choice"] = fmus.describe()
     base_key = _digest(description)
     grid = [()]
     for a in axes:
@@ -423,7 +439,14 @@ def plan_sweep(args) -> SweepPlan:
                                                            if k not in metrics_mod.TWIN_KEYS)
     if base.disturbance_time is not None:
         keys = tuple(keys) + metrics_mod.DISTURBANCE_KEYS
-    return SweepPlan(base, twin, paths, list(settings), axes, uncertain, samples, args.seed, points, keys,
-                     base_key, bool(getattr(args, "keep_timeseries", False)), description)
+    plan = SweepPlan(base, twin, paths, list(settings), axes, uncertain, samples, args.seed, points, keys,
+                     base_key, bool(getattr(args, "keep_timeseries", False)), description, fmus)
+    if fmus is not None:
+        for p in points:  # a given native FMU without a variant of a point's values: an error before any work
+            try:
+                fmus.refs(p.settings)
+            except ScenarioError as exc:
+                raise SweepError(f"point {', '.join(f'{c} = {x:g}' for c, x in p.values)}: {exc}") from None
+    return plan
 
 

@@ -106,7 +106,7 @@ class ResultTable:
 def read_table(path: Path) -> list[dict]:
     """A sweep.csv (or stability.csv) back as dicts: numbers as float ('' -> nan), point_id/status/error/kind
     as text."""
-    text_cols = {"point_id", "status", "error", "critical_kind"}
+    text_cols = {"point_id", "status", "error", "critical_kind", "fmus", "plant_fmu", "fmu_notes"}
     out = []
     with Path(path).open(newline="") as f:
         for row in csv.DictReader(f):
@@ -114,6 +114,18 @@ def read_table(path: Path) -> list[dict]:
                                                     else {"": math.nan, "true": 1.0, "false": 0.0}[v])
                         for k, v in row.items()})
     return out
+
+
+def error_summary(error: str) -> str:
+    """One line of a point's error: its first line and the FMU's own error messages (the log lines of status
+    Error/Fatal, e.g. "fmi2SetReal: parameter 'EI' = 9.57 N.m2 is not accepted; accepted: ... only (compiled into
+    this native FMU; ...)"), which the first line alone does not show."""
+    lines = (error or "").splitlines()
+    if not lines:
+        return ""
+    own = [line.strip().split("] ", 1)[-1] for line in lines[1:]
+           if line.strip().startswith("[") and any(f"status {k}]" in line for k in (3, 4))]
+    return lines[0] + "".join(f": {m}" for m in own)
 
 
 def write_series(path: Path, series: dict) -> None:
