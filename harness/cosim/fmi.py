@@ -13,9 +13,12 @@ as is) and turns a status above fmi2Warning into an exception; the status is che
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
+import os
 import shutil
 import tempfile
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -33,6 +36,57 @@ _RAW = {"Real": (fmi2Real, "fmi2GetReal", "fmi2SetReal"),
         "Enumeration": (fmi2Integer, "fmi2GetInteger", "fmi2SetInteger"),
         "Boolean": (fmi2Boolean, "fmi2GetBoolean", "fmi2SetBoolean")}
 MAX_KEPT_MESSAGES = 50
+#: FMU files whose extracted folders this process keeps for the next instance (a sweep runs thousands)
+MAX_POOLED_FMUS = 16
+_DESCRIPTIONS: OrderedDict = OrderedDict()  # file key -> (model description, variables)
+_FREE_FOLDERS: OrderedDict = OrderedDict()  # file key -> [extracted folders no instance uses]
+
+
+def _file_key(path: Path) -> tuple:
+    """Identifies one version of an FMU file: a file rebuilt in place (os.replace) gets another key."""
+    st = path.stat()
+    return str(path.resolve()), st.st_ino, st.st_mtime_ns, st.st_size
+
+
+def model_description(path: str | Path):
+    """FMPy's model description of an FMU file, parsed once per process and file version (``_file_key``)."""
+    path = Path(path)
+    key = _file_key(path)
+    if key not in _DESCRIPTIONS:
+        md = read_model_description(str(path))
+        _DESCRIPTIONS[key] = (md, read_variables(md) if md.fmiVersion == "2.0" else None)
+        while len(_DESCRIPTIONS) > 4 * MAX_POOLED_FMUS:
+            _DESCRIPTIONS.popitem(last=False)
+    _DESCRIPTIONS.move_to_end(key)
+    return _DESCRIPTIONS[key]
+
+
+def _native(md) -> bool:
+    """A native C FMU of this project (``pipe-cosim build --native``): its binary keeps no state outside the
+    instance and writes nothing into its folder, so one extracted folder serves one instance after another. The
+    Python FMUs (pythonfmu) keep their own folder per instance, as before."""
+    return "build --native" in (md.generationTool or "")
+
+
+def _take_folder(key) -> str | None:
+    folders = _FREE_FOLDERS.get(key)
+    return folders.pop() if folders else None
+
+
+def _give_folder(key, folder: str) -> None:
+    _FREE_FOLDERS.setdefault(key, []).append(folder)
+    _FREE_FOLDERS.move_to_end(key)
+    while len(_FREE_FOLDERS) > MAX_POOLED_FMUS:
+        for old in _FREE_FOLDERS.popitem(last=False)[1]:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+@atexit.register
+def _remove_pooled_folders() -> None:
+    for folders in _FREE_FOLDERS.values():
+        for folder in folders:
+            shutil.rmtree(folder, ignore_errors=True)
+    _FREE_FOLDERS.clear()
 
 
 @dataclass(frozen=True)
@@ -74,20 +128,25 @@ class FMUInstance:
         if not self.path.is_file():
             raise HarnessError(f"FMU '{name}': file {self.path} not found")
         try:
-            self.md = read_model_description(str(self.path))
+            self.md, variables = model_description(self.path)
         except Exception as exc:
             raise HarnessError(f"FMU '{name}': {self.path} is not a readable FMU ({exc})") from None
         if self.md.fmiVersion != "2.0" or self.md.coSimulation is None:
             raise HarnessError(f"FMU '{name}': {self.path} is not an FMI 2.0 co-simulation FMU "
                                f"(fmiVersion {self.md.fmiVersion})")
         self.model_name = self.md.modelName
-        self.variables = read_variables(self.md)
+        self.variables = dict(variables)
         self.messages: list[str] = []
         self._raw: dict = {}  # FMU2Slave's raw fmi2* methods by name
-        self._tmp = tempfile.mkdtemp(prefix=f"pipe-cosim-{name}-")
+        # the folder the FMU is unzipped into: its own (a native FMU's: one this process extracted before and no
+        # other instance uses now, see _native; given back by close)
+        self._pool_key = _file_key(self.path) if _native(self.md) else None
+        unzipdir = _take_folder(self._pool_key) if self._pool_key else None
+        self._tmp = unzipdir or tempfile.mkdtemp(prefix=f"pipe-cosim-{name}-")
         self.fmu = None
         try:
-            unzipdir = extract(str(self.path), unzipdir=self._tmp)
+            if unzipdir is None:
+                unzipdir = extract(str(self.path), unzipdir=self._tmp)
             self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
                                  modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
         except Exception as exc:
@@ -153,6 +212,23 @@ class FMUInstance:
                 self._failed(function, status)
             return status
         return bound
+
+    def raw(self, function: str, *args):
+        """(ctypes function, its whole argument tuple) of ``function(component, *args)`` for a caller that calls it
+        itself and passes a nonzero status to ``failed`` (the master's per-step loop: no Python frame between it
+        and the FMU); None when this instance has no plain ctypes function for it (FMPy's call logger is on, or
+        another FMPy version), so the caller uses ``bind``."""
+        if self.fmu is None or type(self) is not FMUInstance:
+            return None
+        fn = self._function(function)
+        if not isinstance(fn, ctypes._CFuncPtr):
+            return None
+        return fn, (self.fmu.component, *args)
+
+    def failed(self, function: str, status: int, time: float | None):
+        """The FMUCallError of a nonzero status of ``function`` called through ``raw`` at ``time``."""
+        self.time = time
+        self._failed(function, status)
 
     def _failed(self, function: str, status: int):
         raise FMUCallError(self.name, function, self.time, status, self.take_messages())
@@ -301,7 +377,11 @@ class FMUInstance:
         except Exception:
             pass
         self.fmu = None
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        key = getattr(self, "_pool_key", None)
+        if key is not None and os.path.isdir(self._tmp):
+            _give_folder(key, self._tmp)
+        else:
+            shutil.rmtree(self._tmp, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -30,7 +30,7 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi3 import FMU3Slave, fmi3ValueReference
 
-from harness.cosim.fmi import FMUInstance, Variable
+from harness.cosim.fmi import FMUInstance, Variable, model_description
 from harness.errors import FMUCallError, HarnessError
 
 #: FMI 3.0 type -> (FMI 2.0 vocabulary, ctypes element type of the call)
@@ -379,7 +379,7 @@ def open_fmu(path: str | Path, name: str, logging: bool = True) -> FMUInstance:
     version = None
     if path.is_file():
         try:
-            version = read_model_description(str(path)).fmiVersion
+            version = model_description(path)[0].fmiVersion
         except Exception:
             version = None  # FMUInstance reports the unreadable file
     if version is not None and version.startswith("3."):

@@ -31,6 +31,9 @@ from harness.cosim.timing import whole_steps
 from harness.errors import HarnessError
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "jacobi-delayed")
+#: FMI 2.0 get/set function of a transfer's type class (the raw fast path of ``MasterAlgorithm.run``)
+_RAW_NAMES = {"Real": ("fmi2GetReal", "fmi2SetReal"), "Integer": ("fmi2GetInteger", "fmi2SetInteger"),
+              "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean")}
 
 
 @dataclass
@@ -47,6 +50,16 @@ class _Transfer:
     def __post_init__(self):
         self.get = self.source.getter(self.src_vrs, self.values, self.fmi_type)
         self.set = self.target.setter(self.dst_vrs, self.values, self.fmi_type)
+
+    def raw(self):
+        """[(ctypes function, arguments, instance, FMI name)] of the get and the set (``FMUInstance.raw``), or
+        None if either has no plain ctypes function."""
+        get_name, set_name = _RAW_NAMES[self.fmi_type]
+        get = self.source.raw(get_name, self.src_vrs, len(self.src_vrs), self.values) if get_name else None
+        put = self.target.raw(set_name, self.dst_vrs, len(self.dst_vrs), self.values) if set_name else None
+        if get is None or put is None:
+            return None
+        return [(*get, self.source, get_name), (*put, self.target, set_name)]
 
     def run(self):
         self.get()
@@ -161,6 +174,11 @@ class MasterAlgorithm:
         for inst in instances:
             inst.time = t0
         tables = [table.apply for table in self.tables]
+        if jacobi and not tables:
+            fast = self._raw_calls(instances)
+            if fast is not None:
+                self._run_raw(*fast, n_steps, every, sample, tick, progress)
+                return
         for k in range(n_steps + 1):
             t = t0 + k * h
             for apply in tables:
@@ -183,5 +201,52 @@ class MasterAlgorithm:
                     do_step(t, h)
             if progress is not None and (k + 1) % tick == 0:
                 progress.update(tick * h)
+        for inst in instances:
+            inst.time = t0 + n_steps * h
+
+    def _raw_calls(self, instances):
+        """(exchange calls, step calls) for ``_run_raw``, or None if any FMU has no plain ctypes functions."""
+        transfers = [tr.raw() for tr in self._jacobi]
+        steps = [inst.raw("fmi2DoStep") for inst in instances]
+        if any(t is None for t in transfers) or any(s is None for s in steps):
+            return None
+        gets = [c[0] for c in transfers]
+        sets = [c[1] for c in transfers]
+        if self.algorithm == "jacobi-delayed":  # every output read before any input is set
+            exchange = gets + sets
+        else:
+            exchange = [c for pair in transfers for c in pair]
+        return exchange, [(fn, args[0], inst) for (fn, args), inst in zip(steps, instances)]
+
+    def _run_raw(self, exchange, steps, n_steps, every, sample, tick, progress) -> None:
+        """The Jacobi loop of ``run`` on the FMUs' ctypes functions: the same calls in the same order with the same
+        arguments (the same results), without the Python frames of ``FMUInstance.bind`` around each; a nonzero
+        status raises the same FMUCallError (``FMUInstance.failed``)."""
+        h, t0 = self.step, self.start_time
+        instances = [inst for _, _, inst in steps]
+        t = t0
+        try:
+            for k in range(n_steps + 1):
+                t = t0 + k * h
+                for fn, args, inst, name in exchange:
+                    status = fn(*args)
+                    if status:
+                        inst.failed(name, status, t)
+                if sample is not None and (k % every == 0 or k == n_steps):
+                    sample(t)
+                if k == n_steps:
+                    break
+                for fn, comp, inst in steps:
+                    status = fn(comp, t, h, 1)
+                    if status:
+                        inst.failed("fmi2DoStep", status, t)
+                if progress is not None and (k + 1) % tick == 0:
+                    progress.update(tick * h)
+        except HarnessError:
+            raise
+        except Exception as exc:  # a ctypes/argument problem: still name an FMU and the time
+            for inst in instances:
+                inst.time = t
+            raise HarnessError(f"co-simulation step at t = {t:.6g} s: {type(exc).__name__}: {exc}") from None
         for inst in instances:
             inst.time = t0 + n_steps * h
