@@ -7,7 +7,8 @@ Python and native; medians are printed: the wall and CPU time of a point, the sh
 master's stepping loop (``MasterAlgorithm.run``, the simulation; the rest is opening the FMUs, initialising,
 recording, metrics), the ratio Python / native, and the time to build one native plant variant in a worker
 (``variants.ensure_variant``: linux64 only, as a sweep builds it, and with the win64 cross-build as
-``pipe-cosim run`` builds it, if mingw-w64 is installed).
+``pipe-cosim run`` builds it, if mingw-w64 is installed), the first with an empty object cache and the next one
+reusing its objects.
 
     python benchmarks/bench_sweep_point.py [--stop 20] [--rounds 3] [--fmu-dir DIR]
 
@@ -81,12 +82,17 @@ def main() -> int:
         master.MasterAlgorithm.run = run
     from harness.packaging.variants import ensure_variant
 
+    os.environ["PIPE_COSIM_CACHE"] = str(Path(tmp) / "cache")  # an empty object cache: the first build fills it
     builds = {}
     for label, win64 in (("linux64", False), ("linux64 + win64", True)):
         if win64 and not shutil.which("x86_64-w64-mingw32-gcc"):
             continue
         d = Path(tmp) / f"variant-{label.replace(' + ', '-')}"
-        _, builds[label] = ensure_variant(d, "RotatingPipe", compiled, win64=win64)
+        times = []
+        for factor in (1.01, 1.02):  # the second one reuses the first one's objects (the FMI layer, the kernel)
+            times.append(ensure_variant(d, "RotatingPipe", {k: v * factor for k, v in compiled.items()},
+                                        win64=win64)[1])
+        builds[label] = times
     print(f"one sweep point (twin + case, {args.stop:g} s at 1 ms, appendix-w1-u0.5-ar with an EI, m_tip sample); "
           f"medians of {args.rounds} alternating rounds; load average {os.getloadavg()[0]:.2f}")
     med = {}
@@ -97,8 +103,9 @@ def main() -> int:
               f"{step:6.3f} s = {step / wall:.0%} of the point, {1e6 * step / (2 * round(args.stop / 1e-3)):.1f} us "
               f"per macro step")
     print(f"  Python / native per point: {med['python'] / med['native']:.1f}")
-    for label, seconds in builds.items():
-        print(f"  building one native plant variant ({label}): {seconds:.2f} s")
+    for label, (cold, warm) in builds.items():
+        print(f"  building one native plant variant ({label}): {warm:.2f} s ({cold:.2f} s the first, which compiles "
+              "the objects every variant shares)")
     print(f"  (the native point's plant: {native_dir}/variants/..., compiled in: "
           + ", ".join(f"{k} = {v:.6g}" for k, v in compiled.items()) + ")")
     if args.fmu_dir is None:

@@ -3,7 +3,7 @@ the first seed case, each point the case and its uncontrolled twin) on an embedd
 2 single-threaded worker processes, measured in one run; prints points per second and their ratio (target:
 2 workers / 1 worker >= 1.7 on a 2-core machine).
 
-    python benchmarks/bench_sweep_scaling.py [--stop 3] [--rounds 1] [--fmu-dir DIR]
+    python benchmarks/bench_sweep_scaling.py [--stop 3] [--rounds 1] [--fmu-dir DIR] [--fmus python|native]
 
 The clock runs from the first submission to the last row written (harness.sweep.execute.execute); starting the cluster
 is timed separately and not counted. Each worker runs one point before the clock starts (imports, first FMU
@@ -34,9 +34,12 @@ TARGET = 1.7
 POINTS = 8
 
 
+FMUS = "python"  # --fmus of the sweeps (docs/sweep.md section 6 measured the Python FMUs)
+
+
 def plan(fmu_dir: str, out: str, stop: float, grid: str = f"U=0.2:0.9:{POINTS}"):
     args = build_parser().parse_args(["sweep", "--grid", grid, "--stop", f"{stop:g}", "--fmu-dir", fmu_dir,
-                                      "--out", out])
+                                      "--out", out, "--fmus", FMUS])
     return plan_sweep(args)
 
 
@@ -68,7 +71,12 @@ def main() -> int:
     ap.add_argument("--stop", type=float, default=3.0, help="simulated time per run in s (default 3)")
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--fmu-dir", default=None, help="folder with the project's FMUs (default: build them)")
+    ap.add_argument("--fmus", choices=("python", "native"), default="python",
+                    help="the FMUs of the sweeps (default python, as docs/sweep.md section 6 measured; per-point cost "
+                         "of both: benchmarks/bench_sweep_point.py)")
     a = ap.parse_args()
+    global FMUS
+    FMUS = a.fmus
     with tempfile.TemporaryDirectory() as tmp:
         fmu_dir = a.fmu_dir or tmp
         if a.fmu_dir is None:

@@ -218,7 +218,8 @@ class FMUInstance:
         itself and passes a nonzero status to ``failed`` (the master's per-step loop: no Python frame between it
         and the FMU); None when this instance has no plain ctypes function for it (FMPy's call logger is on, or
         another FMPy version), so the caller uses ``bind``."""
-        if self.fmu is None or type(self) is not FMUInstance:
+        if self.fmu is None or type(self) is not FMUInstance or any(
+                getattr(FMUInstance, n) is not f for n, f in _PLAIN_METHODS.items()):  # e.g. a test's do_step
             return None
         fn = self._function(function)
         if not isinstance(fn, ctypes._CFuncPtr):
@@ -388,3 +389,8 @@ class FMUInstance:
 
     def __exit__(self, *exc):
         self.close()
+
+
+#: The methods the master's raw loop stands in for: if one is replaced (a test wraps do_step), ``raw`` gives None
+#: and the master calls them
+_PLAIN_METHODS = {n: FMUInstance.__dict__[n] for n in ("do_step", "bind", "call", "getter", "setter")}

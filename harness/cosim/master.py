@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from harness.cosim.fmi import FMUInstance
 from harness.cosim.system import _TYPE_CLASS, System
 from harness.cosim.timing import whole_steps
 from harness.errors import HarnessError
@@ -54,7 +55,9 @@ class _Transfer:
     def raw(self):
         """[(ctypes function, arguments, instance, FMI name)] of the get and the set (``FMUInstance.raw``), or
         None if either has no plain ctypes function."""
-        get_name, set_name = _RAW_NAMES[self.fmi_type]
+        if type(self.source) is not FMUInstance or type(self.target) is not FMUInstance:  # e.g. FMI 3.0
+            return None
+        get_name, set_name = _RAW_NAMES.get(self.fmi_type, (None, None))
         get = self.source.raw(get_name, self.src_vrs, len(self.src_vrs), self.values) if get_name else None
         put = self.target.raw(set_name, self.dst_vrs, len(self.dst_vrs), self.values) if set_name else None
         if get is None or put is None:

@@ -25,7 +25,6 @@ import math
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import uuid
@@ -34,6 +33,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from harness.packaging.build import MODELS, default_source_root
+from harness.packaging.compiler import NativeBuildError, compile_binary
 from harness.packaging.description import documentation_page, extend_model_description
 from harness.packaging.metadata import AUTHOR, PROJECT_VERSION, BuildError
 
@@ -57,10 +57,6 @@ MODEL_SOURCES = {
 }
 COMMON_SOURCES = ("fmu_common/native/fmi2_cosim.c",)
 INCLUDE_DIRS = ("fmu_common/native", "fmu_controller/native", "fmu_plant/native", "fmu_plant/kernel")
-
-
-class NativeBuildError(BuildError):
-    """A native FMU could not be built (no compiler, a failed compile, a bad --set value)."""
 
 
 def find_compiler(compiler: str | None = None) -> str:
@@ -281,24 +277,12 @@ def _headers(source_root: Path) -> list[Path]:
     return sorted(h for d in INCLUDE_DIRS for h in (source_root / d).glob("*.h"))
 
 
-def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "linux64") -> Path:
-    """Compile the native FMU binary; NativeBuildError with the compiler's output when that fails."""
-    flags = ["-O2", "-std=c99", "-shared"]
-    if target == "linux64":
-        flags += ["-fPIC", "-fvisibility=hidden", "-Wl,-z,defs"]
-    else:  # win64 (mingw-w64): no libgcc DLLs needed at run time
-        flags += ["-static-libgcc", "-Wl,--no-undefined"]
-    cmd = [cc, *flags, *[f"-I{d}" for d in include_dirs], *map(str, sources), "-o", str(out), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise NativeBuildError(f"compiling the native FMU failed ({' '.join(cmd)}):\n{proc.stderr}")
-    return out
-
-
 def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None = None, compiler: str | None = None,
-                     source_root: Path | None = None, win64_compiler: str | None = None, win64: bool = True) -> Path:
+                     source_root: Path | None = None, win64_compiler: str | None = None, win64: bool = True,
+                     cache_objects: bool = False) -> Path:
     """Build one native FMU into out_dir/<model>.fmu and return its path (``win64=False``: the linux64 binary only,
-    no mingw-w64 cross-build; e.g. a sweep's plant variant, which runs on this machine)."""
+    no mingw-w64 cross-build; e.g. a sweep's plant variant, which runs on this machine; ``cache_objects``: see
+    ``compile_binary``)."""
     if model not in MODELS:
         raise NativeBuildError(f"model {model!r} is not accepted; accepted: {', '.join(MODELS)}")
     cc = find_compiler(compiler)
@@ -348,11 +332,12 @@ def build_native_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | Non
             sources = sources + data
             generated += data + [gen / "plant_data.h"]
         includes = [gen, *[source_root / d for d in INCLUDE_DIRS], fmi_include()]
-        so = compile_binary(sources, includes, Path(tmp) / f"{model}.so", cc)
+        so = compile_binary(sources, includes, Path(tmp) / f"{model}.so", cc, cache_objects=cache_objects)
         dll = None
         win_cc = (win64_compiler or shutil.which("x86_64-w64-mingw32-gcc")) if win64 else None
         if win_cc:
-            dll = compile_binary(sources, includes, Path(tmp) / f"{model}.dll", win_cc, target="win64")
+            dll = compile_binary(sources, includes, Path(tmp) / f"{model}.dll", win_cc, target="win64",
+                                 cache_objects=cache_objects)
         binaries = {f"binaries/linux64/{model}.so": so}
         if dll is not None:
             binaries[f"binaries/win64/{model}.dll"] = dll
@@ -386,7 +371,7 @@ def write_fmu_archive(target: Path, model_description: str, documentation: str, 
 
 
 def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, settings: dict | None = None,
-                      compiler: str | None = None, win64: bool = True) -> list[Path]:
+                      compiler: str | None = None, win64: bool = True, cache_objects: bool = False) -> list[Path]:
     names = list(models or MODELS)
     settings = dict(settings or {})
     known = set()
@@ -400,7 +385,8 @@ def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, sett
     for model in names:
         slave = python_slave(model, n_modes)
         mine = {k: v for k, v in settings.items() if k in slave.port}  # --set applies where the name exists
-        built.append(build_native_fmu(model, out_dir, n_modes, mine, compiler, win64=win64))
+        built.append(build_native_fmu(model, out_dir, n_modes, mine, compiler, win64=win64,
+                                      cache_objects=cache_objects))
     return built
 
 

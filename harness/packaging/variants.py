@@ -127,7 +127,9 @@ def ensure_variant(native_dir, model: str, compiled: dict, win64: bool = True, f
                    build=None) -> tuple[Path, float]:
     """The variant of ``model`` built with ``compiled`` (``variant_path``), built when missing or older than
     ``fresh_after`` (a time stamp: the newest source it is built from); returns (path, seconds spent building, 0
-    when it existed). ``win64=False`` builds the linux64 binary only (a sweep's variant runs here).
+    when it existed). ``win64=False`` builds the linux64 binary only (a sweep's variant runs here). The object files
+    of the sources that do not depend on the values (the FMI API layer, the kernel) are compiled once and reused
+    (``native_fmu.compile_binary(cache_objects=True)``).
 
     Safe when several processes want the same variant at once: each builds into a temporary folder beside it and
     moves the finished FMU into place with one atomic ``os.replace``, under a per-variant lock file (``fcntl``; a
@@ -166,7 +168,7 @@ def ensure_variant(native_dir, model: str, compiled: dict, win64: bool = True, f
             from harness.packaging.native_fmu import build_native_fmus
 
             def build(out_dir, settings, win64):
-                return build_native_fmus(out_dir, 3, [model], settings=settings, win64=win64)
+                return build_native_fmus(out_dir, 3, [model], settings=settings, win64=win64, cache_objects=True)
         t0 = time.perf_counter()
         tmp = Path(tempfile.mkdtemp(prefix=f".build-{path.parent.name}-", dir=path.parent.parent))
         try:
