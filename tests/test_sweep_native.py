@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from harness.cli import build_parser, main
+from harness.errors import HarnessError
 from harness.packaging.variants import compiled_in, ensure_variant
 from harness.sweep.execute import run_point
 from harness.sweep.fmus import FMURef
@@ -133,3 +134,16 @@ def test_bad_fmus_value_is_exit_2_with_the_accepted_values(capsys, fmu_dir, tmp_
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "--fmus" in err and "'native'" in err and "'python'" in err
+
+
+def test_a_variant_that_cannot_be_built_falls_back_to_the_python_fmu_with_the_reason(tmp_path):
+    from harness.sweep.fmus import resolve
+
+    ref = FMURef(str(tmp_path / "variants" / "x" / "RotatingPipe.fmu"), "native", "RotatingPipe", (("EI", -1.0),),
+                 str(tmp_path), 0.0, fallback="dist/RotatingPipe.fmu")
+    path, kind, note, seconds = resolve("plant", ref)
+    assert (path, kind, seconds) == ("dist/RotatingPipe.fmu", "python", 0.0)
+    assert note.startswith("plant RotatingPipe: Python FMU (no native RotatingPipe variant with --set EI=-1")
+    assert "EI" in note and "not accepted" in note
+    with pytest.raises(HarnessError, match="plant: no native RotatingPipe variant"):  # no Python FMU to run instead
+        resolve("plant", FMURef(ref.path, "native", ref.model, ref.compiled, ref.native_dir))
