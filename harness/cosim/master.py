@@ -180,7 +180,7 @@ class MasterAlgorithm:
         if jacobi and not tables:
             fast = self._raw_calls(instances)
             if fast is not None:
-                self._run_raw(*fast, n_steps, every, sample, tick, progress)
+                self._run_raw(*fast, n_steps, every, sample, tick, progress, recorder)
                 return
         for k in range(n_steps + 1):
             t = t0 + k * h
@@ -221,12 +221,15 @@ class MasterAlgorithm:
             exchange = [c for pair in transfers for c in pair]
         return exchange, [(fn, args[0], inst) for (fn, args), inst in zip(steps, instances)]
 
-    def _run_raw(self, exchange, steps, n_steps, every, sample, tick, progress) -> None:
+    def _run_raw(self, exchange, steps, n_steps, every, sample, tick, progress, recorder=None) -> None:
         """The Jacobi loop of ``run`` on the FMUs' ctypes functions: the same calls in the same order with the same
         arguments (the same results), without the Python frames of ``FMUInstance.bind`` around each; a nonzero
-        status raises the same FMUCallError (``FMUInstance.failed``)."""
+        status raises the same FMUCallError (``FMUInstance.failed``). For native FMUs without a progress bar the
+        loop itself runs in C (``harness.cosim.cloop``), when a C compiler is there."""
         h, t0 = self.step, self.start_time
         instances = [inst for _, _, inst in steps]
+        if self._c_loop(instances, progress, recorder, sample, exchange, steps, n_steps, every):
+            return
         t = t0
         try:
             for k in range(n_steps + 1):
@@ -253,3 +256,37 @@ class MasterAlgorithm:
             raise HarnessError(f"co-simulation step at t = {t:.6g} s: {type(exc).__name__}: {exc}") from None
         for inst in instances:
             inst.time = t0 + n_steps * h
+
+    #: False: never the C loop (tests compare it with the Python loop)
+    c_loop = True
+
+    def _c_loop(self, instances, progress, recorder, sample, exchange, steps, n_steps, every) -> bool:
+        """Run the loop in C if it can (True: done, or an FMUCallError raised as the Python loop raises it)."""
+        from harness.cosim import cloop
+        from harness.cosim.fmi import _native
+
+        if not self.c_loop or (progress is not None and not getattr(progress, "disable", False)):
+            return False
+        if not all(_native(inst.md) for inst in instances):
+            return False
+        if sample is not None and (recorder is None or getattr(recorder, "sample", None) != sample
+                                   or recorder.raw_sources() is None):
+            return False
+        lib = cloop.library()
+        if lib is None:
+            return False
+        h, t0 = self.step, self.start_time
+        failed = cloop.run(lib, exchange, steps, recorder if sample is not None else None, t0, h, n_steps, every)
+        if failed is not None:
+            status, kind, i, k = failed
+            t = t0 + k * h
+            if kind == "exchange":
+                _, _, inst, name = exchange[i]
+            elif kind == "step":
+                inst, name = steps[i][2], "fmi2DoStep"
+            else:
+                inst, name = recorder.raw_sources()[i][2], "fmi2GetReal"
+            inst.failed(name, status, t)
+        for inst in instances:
+            inst.time = t0 + n_steps * h
+        return True

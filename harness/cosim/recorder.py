@@ -13,6 +13,7 @@ class Recorder:
 
     def __init__(self, sources, capacity: int = 1024):
         self._sources = []
+        self._raw = []  # (instance, vrs, values, first column) of each source, for harness.cosim.cloop
         self.columns = ["time"]
         for inst, names in sources:
             names = [n for n in names if inst.variable(n).type == "Real"]
@@ -24,6 +25,7 @@ class Recorder:
             vrs, values = inst.buffer(names)
             col = len(self.columns)
             self._sources.append((inst.getter(vrs, values), np.ctypeslib.as_array(values), col, col + len(names)))
+            self._raw.append((inst, vrs, values, col))
             self.columns += names
         self._data = np.empty((max(int(capacity), 1), len(self.columns)))
         self._n = 0
@@ -37,6 +39,39 @@ class Recorder:
             get()
             row[start:end] = view
         self._n += 1
+
+    # -- for the C master loop (harness.cosim.cloop), which writes the rows itself ------------------------------
+    def raw_sources(self):
+        """[(ctypes function, arguments, instance, FMI name)] of each source's get, or None if one has no plain
+        ctypes function (``FMUInstance.raw``)."""
+        out = []
+        for inst, vrs, values, col in self._raw:
+            raw = inst.raw("fmi2GetReal", vrs, len(vrs), values)
+            if raw is None:
+                return None
+            out.append((*raw, inst, col))
+        return out
+
+    def reserve(self, rows: int) -> None:
+        """Room for ``rows`` more rows."""
+        while len(self._data) < self._n + rows:
+            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+
+    def row_pointer(self) -> int:
+        """The address of the (C-contiguous, float64) data array's first row."""
+        return self._data.ctypes.data
+
+    @property
+    def row_length(self) -> int:
+        return self._data.shape[1]
+
+    @property
+    def rows(self) -> int:
+        return self._n
+
+    @rows.setter
+    def rows(self, n: int) -> None:
+        self._n = n
 
     @property
     def data(self) -> np.ndarray:
