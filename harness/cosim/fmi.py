@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import multiprocessing.util
 import os
 import shutil
 import tempfile
@@ -81,12 +82,17 @@ def _give_folder(key, folder: str) -> None:
             shutil.rmtree(old, ignore_errors=True)
 
 
-@atexit.register
 def _remove_pooled_folders() -> None:
+    """At exit: the kept folders go (registered with atexit, and with multiprocessing's exit hooks for worker
+    processes that leave through os._exit, e.g. forked ones)."""
     for folders in _FREE_FOLDERS.values():
         for folder in folders:
             shutil.rmtree(folder, ignore_errors=True)
     _FREE_FOLDERS.clear()
+
+
+atexit.register(_remove_pooled_folders)
+multiprocessing.util.Finalize(None, _remove_pooled_folders, exitpriority=0)
 
 
 @dataclass(frozen=True)
