@@ -80,6 +80,7 @@ def main() -> int:
                 results[mode].append((out["wall_time"], out["cpu_time"], sum(loop)))
     finally:
         master.MasterAlgorithm.run = run
+    from harness.packaging.native_fmu import variant_builder
     from harness.packaging.variants import ensure_variant
 
     os.environ["PIPE_COSIM_CACHE"] = str(Path(tmp) / "cache")  # an empty object cache: the first build fills it
@@ -91,7 +92,7 @@ def main() -> int:
         times = []
         for factor in (1.01, 1.02):  # the second one reuses the first one's objects (the FMI layer, the kernel)
             times.append(ensure_variant(d, "RotatingPipe", {k: v * factor for k, v in compiled.items()},
-                                        win64=win64)[1])
+                                        variant_builder("RotatingPipe"), win64=win64)[1])
         builds[label] = times
     print(f"one sweep point (twin + case, {args.stop:g} s at 1 ms, appendix-w1-u0.5-ar with an EI, m_tip sample); "
           f"medians of {args.rounds} alternating rounds; load average {os.getloadavg()[0]:.2f}")

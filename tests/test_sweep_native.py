@@ -12,6 +12,7 @@ import pytest
 
 from harness.cli import build_parser, main
 from harness.errors import HarnessError
+from harness.packaging.native_fmu import variant_builder
 from harness.packaging.variants import compiled_in, ensure_variant
 from harness.sweep.execute import run_point
 from harness.sweep.fmus import FMURef
@@ -83,7 +84,7 @@ def test_the_twin_and_the_case_of_a_sample_share_the_plant_variant(fmu_dir, tmp_
 
 def _build(args):
     native_dir, ei = args
-    path, seconds = ensure_variant(native_dir, "RotatingPipe", {"EI": ei}, win64=False)
+    path, seconds = ensure_variant(native_dir, "RotatingPipe", {"EI": ei}, variant_builder("RotatingPipe"), win64=False)
     return str(path), seconds
 
 

@@ -390,6 +390,14 @@ def build_native_fmus(out_dir="dist/native", n_modes: int = 3, models=None, sett
     return built
 
 
+def variant_builder(model: str, n_modes: int = 3):
+    """The ``build(out_dir, settings, win64)`` of ``variants.ensure_variant`` for ``model``: ``build_native_fmus``
+    of that model with the objects that do not depend on the values reused (``compile_binary``)."""
+    def build(out_dir, settings: dict, win64: bool):
+        return build_native_fmus(out_dir, n_modes, [model], settings=settings, win64=win64, cache_objects=True)
+    return build
+
+
 def parse_settings(texts) -> dict:
     """--set NAME=VALUE list -> {name: value} (numbers as float, true/false, enumeration items as text)."""
     out = {}

@@ -123,8 +123,8 @@ def variant_path(native_dir, model: str, compiled: dict) -> Path:
     return Path(native_dir) / "variants" / variant_key(model, compiled) / f"{model}.fmu"
 
 
-def ensure_variant(native_dir, model: str, compiled: dict, win64: bool = True, fresh_after: float = 0.0,
-                   build=None) -> tuple[Path, float]:
+def ensure_variant(native_dir, model: str, compiled: dict, build, win64: bool = True,
+                   fresh_after: float = 0.0) -> tuple[Path, float]:
     """The variant of ``model`` built with ``compiled`` (``variant_path``), built when missing or older than
     ``fresh_after`` (a time stamp: the newest source it is built from); returns (path, seconds spent building, 0
     when it existed). ``win64=False`` builds the linux64 binary only (a sweep's variant runs here). The object files
@@ -135,7 +135,7 @@ def ensure_variant(native_dir, model: str, compiled: dict, win64: bool = True, f
     moves the finished FMU into place with one atomic ``os.replace``, under a per-variant lock file (``fcntl``; a
     process that waited for the lock finds the winner's FMU and builds nothing). Without the lock (a file system
     that has none), two builds may run, and the second replaces the first by an identical FMU, never half a file.
-    ``build(out_dir, settings, win64)`` builds the FMU into ``out_dir`` (default: ``build_native_fmus``);
+    ``build(out_dir, settings, win64)`` builds the FMU into ``out_dir`` (``native_fmu.variant_builder(model)``);
     ``BuildError`` when that fails."""
     import os
     import shutil
@@ -164,11 +164,6 @@ def ensure_variant(native_dir, model: str, compiled: dict, win64: bool = True, f
     try:
         if fresh():  # another process built it while this one waited for the lock
             return path, 0.0
-        if build is None:
-            from harness.packaging.native_fmu import build_native_fmus
-
-            def build(out_dir, settings, win64):
-                return build_native_fmus(out_dir, 3, [model], settings=settings, win64=win64, cache_objects=True)
         t0 = time.perf_counter()
         tmp = Path(tempfile.mkdtemp(prefix=f".build-{path.parent.name}-", dir=path.parent.parent))
         try:

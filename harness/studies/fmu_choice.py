@@ -123,6 +123,7 @@ class FMUChooser:
         if key in self._native:
             return self._native[key]
         from harness.packaging.metadata import BuildError
+        from harness.packaging.native_fmu import variant_builder
         from harness.packaging.variants import ensure_variant, variant_path
 
         sets = " ".join(f"--set {k}={v:g}" for k, v in sorted(compiled.items()))
@@ -131,7 +132,8 @@ class FMUChooser:
         if not (path.is_file() and path.stat().st_mtime >= fresh_after):
             print(f"pipe-cosim run: building the native variant {path} ({sets}) ...", file=sys.stderr)
         try:
-            path, _ = ensure_variant(self.fmu_dir / "native", model, compiled, fresh_after=fresh_after)
+            path, _ = ensure_variant(self.fmu_dir / "native", model, compiled, variant_builder(model),
+                                     fresh_after=fresh_after)
         except BuildError as exc:
             self._native[key] = f"no native {model} variant with {sets} ({exc})"
             return self._native[key]

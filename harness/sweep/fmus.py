@@ -122,11 +122,12 @@ def resolve(role: str, ref: FMURef) -> tuple[str, str, str, float]:
     if not ref.model:
         return ref.path, ref.kind, ref.note, 0.0
     from harness.packaging.metadata import BuildError
+    from harness.packaging.native_fmu import variant_builder
     from harness.packaging.variants import ensure_variant
 
     try:
-        path, seconds = ensure_variant(ref.native_dir, ref.model, dict(ref.compiled), win64=False,
-                                       fresh_after=ref.fresh_after)
+        path, seconds = ensure_variant(ref.native_dir, ref.model, dict(ref.compiled), variant_builder(ref.model),
+                                       win64=False, fresh_after=ref.fresh_after)
         return str(path), "native", "", seconds
     except BuildError as exc:
         sets = " ".join(f"--set {k}={v:g}" if isinstance(v, float) else f"--set {k}={v}" for k, v in ref.compiled)
