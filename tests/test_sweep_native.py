@@ -148,3 +148,17 @@ def test_a_variant_that_cannot_be_built_falls_back_to_the_python_fmu_with_the_re
     assert "EI" in note and "not accepted" in note
     with pytest.raises(HarnessError, match="plant: no native RotatingPipe variant"):  # no Python FMU to run instead
         resolve("plant", FMURef(ref.path, "native", ref.model, ref.compiled, ref.native_dir))
+
+
+def test_a_variant_built_from_cached_objects_is_the_same_binary(tmp_path, monkeypatch):
+    from harness.packaging.native_fmu import build_native_fmus
+
+    monkeypatch.setenv("PIPE_COSIM_CACHE", str(tmp_path / "cache"))
+    binaries = []
+    for k, cache in enumerate((False, True, True)):  # one command; filling the object cache; from the cache
+        fmu, = build_native_fmus(tmp_path / str(k), 3, ["RotatingPipe"], {"EI": 9.3}, win64=False,
+                                 cache_objects=cache)
+        binaries.append(zipfile.ZipFile(fmu).read("binaries/linux64/RotatingPipe.so"))
+    assert binaries[0] == binaries[1] == binaries[2]
+    cached = sorted(p.name.split("-")[0] for p in (tmp_path / "cache" / "native-objects").iterdir())
+    assert cached == ["fmi2_cosim", "pipe_kernel"]  # the sources that include nothing made for the values

@@ -53,8 +53,9 @@ def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "lin
     keyed by a hash of the compiler, the flags, the source and every header it includes (``_quoted_includes``);
     a source that includes a header generated for this FMU (a folder named ``generated``: the values compiled
     in) is compiled each time. So the FMI API layer and the kernel (about 1.4 s of the plant's 1.7 s) are compiled
-    once; then the objects are linked. The same compiler and flags as the one command below, so the same binary
-    code. A sweep's plant variants build this way."""
+    once; one command compiles the rest and links it with them, in the sources' order, with the same compiler and
+    flags as the one command below: the same linux64 binary, byte for byte (a win64 DLL carries its link time, so
+    no two builds of it are byte-identical). A sweep's plant variants build this way."""
     compile_flags = ["-O2", "-std=c99"]
     link_flags = ["-shared"]
     if target == "linux64":
@@ -73,10 +74,8 @@ def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "lin
     objects = []
     for src in map(Path, sources):
         files = _quoted_includes(src, [Path(d) for d in include_dirs])
-        if any(f.resolve().parent in generated for f in files):  # made for this FMU (the values): compiled here
-            obj = out.with_name(f"{src.stem}.o")
-            _run_compiler([cc, *compile_flags, *includes, "-c", str(src), "-o", str(obj)])
-            objects.append(obj)
+        if any(f.resolve().parent in generated for f in files):  # made for this FMU (the values): compiled below
+            objects.append(src)
             continue
         digest = hashlib.sha256("\0".join([_compiler_identity(cc), target, *compile_flags]).encode())
         for f in files:
@@ -87,7 +86,8 @@ def compile_binary(sources, include_dirs, out: Path, cc: str, target: str = "lin
             _run_compiler([cc, *compile_flags, *includes, "-c", str(src), "-o", str(part)])
             os.replace(part, obj)  # two builds compiling the same object at once: either one is the same object
         objects.append(obj)
-    _run_compiler([cc, *link_flags, *map(str, objects), "-o", str(out), "-lm"])
+    # one command compiles the sources of this FMU and links them with the cached objects, in the sources' order
+    _run_compiler([cc, *compile_flags, *link_flags, *includes, *map(str, objects), "-o", str(out), "-lm"])
     return out
 
 
