@@ -26,11 +26,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from harness.cosim.fmi import FMUInstance
 from harness.cosim.system import _TYPE_CLASS, System
 from harness.cosim.timing import whole_steps
 from harness.errors import HarnessError
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "jacobi-delayed")
+#: FMI 2.0 get/set function of a transfer's type class (the raw fast path of ``MasterAlgorithm.run``)
+_RAW_NAMES = {"Real": ("fmi2GetReal", "fmi2SetReal"), "Integer": ("fmi2GetInteger", "fmi2SetInteger"),
+              "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean")}
 
 
 @dataclass
@@ -47,6 +51,18 @@ class _Transfer:
     def __post_init__(self):
         self.get = self.source.getter(self.src_vrs, self.values, self.fmi_type)
         self.set = self.target.setter(self.dst_vrs, self.values, self.fmi_type)
+
+    def raw(self):
+        """[(ctypes function, arguments, instance, FMI name)] of the get and the set (``FMUInstance.raw``), or
+        None if either has no plain ctypes function."""
+        if type(self.source) is not FMUInstance or type(self.target) is not FMUInstance:  # e.g. FMI 3.0
+            return None
+        get_name, set_name = _RAW_NAMES.get(self.fmi_type, (None, None))
+        get = self.source.raw(get_name, self.src_vrs, len(self.src_vrs), self.values) if get_name else None
+        put = self.target.raw(set_name, self.dst_vrs, len(self.dst_vrs), self.values) if set_name else None
+        if get is None or put is None:
+            return None
+        return [(*get, self.source, get_name), (*put, self.target, set_name)]
 
     def run(self):
         self.get()
@@ -161,6 +177,11 @@ class MasterAlgorithm:
         for inst in instances:
             inst.time = t0
         tables = [table.apply for table in self.tables]
+        if jacobi and not tables:
+            fast = self._raw_calls(instances)
+            if fast is not None:
+                self._run_raw(*fast, n_steps, every, sample, tick, progress, recorder)
+                return
         for k in range(n_steps + 1):
             t = t0 + k * h
             for apply in tables:
@@ -185,3 +206,87 @@ class MasterAlgorithm:
                 progress.update(tick * h)
         for inst in instances:
             inst.time = t0 + n_steps * h
+
+    def _raw_calls(self, instances):
+        """(exchange calls, step calls) for ``_run_raw``, or None if any FMU has no plain ctypes functions."""
+        transfers = [tr.raw() for tr in self._jacobi]
+        steps = [inst.raw("fmi2DoStep") for inst in instances]
+        if any(t is None for t in transfers) or any(s is None for s in steps):
+            return None
+        gets = [c[0] for c in transfers]
+        sets = [c[1] for c in transfers]
+        if self.algorithm == "jacobi-delayed":  # every output read before any input is set
+            exchange = gets + sets
+        else:
+            exchange = [c for pair in transfers for c in pair]
+        return exchange, [(fn, args[0], inst) for (fn, args), inst in zip(steps, instances)]
+
+    def _run_raw(self, exchange, steps, n_steps, every, sample, tick, progress, recorder=None) -> None:
+        """The Jacobi loop of ``run`` on the FMUs' ctypes functions: the same calls in the same order with the same
+        arguments (the same results), without the Python frames of ``FMUInstance.bind`` around each; a nonzero
+        status raises the same FMUCallError (``FMUInstance.failed``). For native FMUs without a progress bar the
+        loop itself runs in C (``harness.cosim.cloop``), when a C compiler is there."""
+        h, t0 = self.step, self.start_time
+        instances = [inst for _, _, inst in steps]
+        if self._c_loop(instances, progress, recorder, sample, exchange, steps, n_steps, every):
+            return
+        t = t0
+        try:
+            for k in range(n_steps + 1):
+                t = t0 + k * h
+                for fn, args, inst, name in exchange:
+                    status = fn(*args)
+                    if status:
+                        inst.failed(name, status, t)
+                if sample is not None and (k % every == 0 or k == n_steps):
+                    sample(t)
+                if k == n_steps:
+                    break
+                for fn, comp, inst in steps:
+                    status = fn(comp, t, h, 1)
+                    if status:
+                        inst.failed("fmi2DoStep", status, t)
+                if progress is not None and (k + 1) % tick == 0:
+                    progress.update(tick * h)
+        except HarnessError:
+            raise
+        except Exception as exc:  # a ctypes/argument problem: still name an FMU and the time
+            for inst in instances:
+                inst.time = t
+            raise HarnessError(f"co-simulation step at t = {t:.6g} s: {type(exc).__name__}: {exc}") from None
+        for inst in instances:
+            inst.time = t0 + n_steps * h
+
+    #: False: never the C loop (tests compare it with the Python loop)
+    c_loop = True
+
+    def _c_loop(self, instances, progress, recorder, sample, exchange, steps, n_steps, every) -> bool:
+        """Run the loop in C if it can (True: done, or an FMUCallError raised as the Python loop raises it)."""
+        from harness.cosim import cloop
+        from harness.cosim.fmi import _native
+
+        if not self.c_loop or (progress is not None and not getattr(progress, "disable", False)):
+            return False
+        if not all(_native(inst.md) for inst in instances):
+            return False
+        if sample is not None and (recorder is None or getattr(recorder, "sample", None) != sample
+                                   or recorder.raw_sources() is None):
+            return False
+        lib = cloop.library()
+        if lib is None:
+            return False
+        h, t0 = self.step, self.start_time
+        failed = cloop.run(lib, exchange, steps, recorder if sample is not None else None, t0, h, n_steps, every)
+        if failed is not None:
+            status, kind, i, k = failed
+            t = t0 + k * h
+            if kind == "exchange":
+                _, _, inst, name = exchange[i]
+            elif kind == "step":
+                inst, name = steps[i][2], "fmi2DoStep"
+            else:
+                inst, name = recorder.raw_sources()[i][2], "fmi2GetReal"
+            inst.failed(name, status, t)
+        for inst in instances:
+            inst.time = t0 + n_steps * h
+        return True
