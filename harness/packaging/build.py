@@ -71,9 +71,14 @@ MODELS: dict[str, ModelSpec] = {m.name: m for m in (
 # ---------------------------------------------------------------------------------------------------
 # bundled code
 def default_source_root() -> Path:
-    import fmu_plant
+    """The folder holding the packages fmu_plant, fmu_controller, ...: found without importing fmu_plant (which
+    imports scipy, a second that pipe-cosim run's check of stale FMUs would wait for)."""
+    import importlib.util
 
-    return Path(fmu_plant.__file__).resolve().parent.parent
+    spec = importlib.util.find_spec("fmu_plant")
+    if spec is None or spec.origin is None:
+        raise ModuleNotFoundError("fmu_plant")
+    return Path(spec.origin).resolve().parent.parent
 
 
 def _pythonfmu_dir() -> Path:

@@ -82,6 +82,8 @@ class FMUChooser:
         self.fmu_dir, self.mode, self._python = Path(fmu_dir), mode, fmu_path
         self._native: dict = {}  # model or (model, compiled values) -> path, or the reason there is none
         self._python_paths: dict[str, Path] = {}
+        self._probed: dict = {}  # (path, stop time, values set) -> the probe's answer (None: accepted)
+        self._described: dict = {}  # path -> a closed instance of it: its variables, to resolve the settings
 
     def python(self, ref: str) -> Path:
         if ref not in self._python_paths:
@@ -170,18 +172,42 @@ class FMUChooser:
         paths.update(native)
         return Choice(paths["plant"], paths["controller"], notes, tuple(native))
 
-    @staticmethod
-    def _probe(scenario, role: str, path: Path, settings) -> str | None:
+    def _probe(self, scenario, role: str, path: Path, settings) -> str | None:
         """None if the FMU alone initialises with the run's settings for it, else its refusal (milliseconds for
-        a native FMU: no partner, no step)."""
+        a native FMU: no partner, no step). The answer is kept per FMU, stop time and values set: cases that
+        give an FMU the same values (the controllers, mostly) are probed once."""
+        wanted = list(scenario.settings()) + list(settings)
+        key = self._probe_key(scenario, role, path, wanted)
+        if key is not None and key in self._probed:
+            return self._probed[key]
+        answer = self._probe_once(scenario, role, path, wanted)
+        key = key or self._probe_key(scenario, role, path, wanted)
+        if key is not None:
+            self._probed[key] = answer
+        return answer
+
+    def _probe_key(self, scenario, role: str, path: Path, wanted) -> tuple | None:
+        """(path, role, stop time, the values the probe sets), from an instance of path probed before; None if
+        there was none or the settings do not resolve (the probe reports that)."""
+        from harness.cosim.system import System
+
+        described = self._described.get((path, role))
+        if described is None:
+            return None
+        try:
+            values = System([described], connections=[]).resolve_settings(wanted, strict=False)[role]
+        except HarnessError:
+            return None
+        return path, role, scenario.stop_time, tuple(sorted((k, repr(v)) for k, v in values.items()))
+
+    def _probe_once(self, scenario, role: str, path: Path, wanted) -> str | None:
         from harness.cosim.fmi3 import open_fmu
         from harness.cosim.system import System
 
         inst = None
         try:
             inst = open_fmu(path, role)
-            values = System([inst], connections=[]).resolve_settings(list(scenario.settings()) + list(settings),
-                                                                     strict=False)
+            values = System([inst], connections=[]).resolve_settings(wanted, strict=False)
             inst.setup_experiment(0.0, scenario.stop_time)
             inst.enter_initialization_mode()
             inst.set_values(values[role])
@@ -193,4 +219,5 @@ class FMUChooser:
         finally:
             if inst is not None:
                 inst.close()
+                self._described.setdefault((path, role), inst)
         return None

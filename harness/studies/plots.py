@@ -1,16 +1,20 @@
 """Figures of one scenario in the style of the seed's Figs. 3-18: tip deflections and generalised coordinates
-against time, controlled and uncontrolled on the same axes, plus the actuator voltages."""
+against time, controlled and uncontrolled on the same axes, plus the actuator voltages.
+
+Making a figure, its axes and their ticks is most of matplotlib's cost here, and the five figures of every case
+have the same axes, labels and sizes: only the lines, the limits, the legends and the title change. So each
+process keeps one figure per kind (and number of axes) and redraws it for the next case (``reuse=True``, the
+default): the lines and legends of the last case are removed, the axes keep their ticks, and the PNG has the same
+pixels as a figure made afresh (tests/test_plots_reuse.py). matplotlib is imported on the first figure, not with
+this module (``pipe-cosim run`` imports the report, which names the figures, in a process that draws none).
+"""
 from __future__ import annotations
 
 import re
 import textwrap
 from pathlib import Path
 
-import matplotlib
 import numpy as np
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 
 FIGURES = ("tip_lateral.png", "tip_axial.png", "q_lateral.png", "q_axial.png", "voltages.png")
 _STYLE = {"controlled": dict(color="C0", lw=1.3), "uncontrolled": dict(color="C3", lw=1.0, ls="--")}
@@ -77,57 +81,106 @@ def _layout(fig, title_lines: int, axes_title_lines: int = 0) -> None:
                         hspace=gap * n / max(h - 0.48 - top - gap * (n - 1), 0.5) if n > 1 else 0.2)
 
 
+#: PNG settings: zlib level 1 (the pixels are the same as at matplotlib's default level 6; files ~1.3 times
+#: larger, written in a fraction of the time) and no "Software" text chunk.
+PNG_OPTIONS = dict(pil_kwargs={"compress_level": 1}, metadata={"Software": None})
+DPI = 90
+_TIP = (("tip_lateral", "tip_lateral.png", "lateral tip deflection w2(L, t)"),
+        ("tip_axial", "tip_axial.png", "axial tip deflection w1(L, t)"))
+_Q = (("q2", "q_lateral.png", "lateral"), ("q1", "q_axial.png", "axial (stretch)"))
+_SUBPLOT = ("left", "right", "bottom", "top", "wspace", "hspace")
+_figures: dict = {}  # (figure name, number of axes) -> (Figure, axes): this process's figures for reuse
+
+
+def _figure(key: tuple, n_axes: int, height: float, reuse: bool, setup):
+    """The figure ``key`` (its file name and what decides its axes) with ``n_axes`` stacked axes, empty of lines
+    and legends: this process's one from the last case (reuse) or a new one, which ``setup(axes)`` labels."""
+    if reuse and key in _figures:
+        import matplotlib
+
+        fig, axes = _figures[key]
+        # a new figure's subplot geometry: _layout sizes the margins from the ticks the axes would have in it
+        fig.subplots_adjust(**{k: matplotlib.rcParams[f"figure.subplot.{k}"] for k in _SUBPLOT})
+        for ax in axes:
+            for line in list(ax.lines):
+                line.remove()
+            if ax.legend_ is not None:
+                ax.legend_.remove()
+            ax.relim()  # no data left: the next lines set the limits as in a new axes
+            ax.set_xlim(0.0, 1.0, auto=None)  # a new axes' limits (kept if no line comes)
+            ax.set_ylim(0.0, 1.0, auto=None)
+        return fig, axes
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, height))
+    FigureCanvasAgg(fig)
+    axes = list(fig.subplots(n_axes, 1, sharex=n_axes > 1, squeeze=False)[:, 0])
+    setup(axes)
+    if reuse:
+        _figures[key] = (fig, axes)
+    return fig, axes
+
+
 def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = None, v_max: float | None = None,
-                  label: str = "controlled", twin_label: str = "uncontrolled") -> list[Path]:
+                  label: str = "controlled", twin_label: str = "uncontrolled", reuse: bool = True) -> list[Path]:
+    """The five PNGs of one case (FIGURES) into out_dir; ``reuse``: redraw this process's figures of the last
+    case (the same pixels as new ones, a fraction of the cost)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
+    lines = textwrap.wrap(title, 90)
 
     def save(fig, name, axes_title_lines=0):
-        lines = textwrap.wrap(title, 90)
         fig.suptitle("\n".join(lines), fontsize=8)  # a short title, wrapped, never cut
         _layout(fig, len(lines), axes_title_lines)
         path = out_dir / name
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
+        fig.savefig(path, dpi=DPI, **PNG_OPTIONS)
         paths.append(path)
 
-    for column, name, what in (("tip_lateral", "tip_lateral.png", "lateral tip deflection w2(L, t)"),
-                               ("tip_axial", "tip_axial.png", "axial tip deflection w1(L, t)")):
-        fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for column, name, what in _TIP:
+        def setup(axes, what=what):
+            axes[0].set_xlabel("time (s)")
+            axes[0].set_ylabel(f"{what} (mm)")
+            axes[0].grid(alpha=0.3)
+
+        fig, (ax,) = _figure((name,), 1, 3.6, reuse, setup)
         _curves(ax, series, twin, column, 1e3, label, twin_label)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel(f"{what} (mm)")
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         save(fig, name)
-    for prefix, name, what in (("q2", "q_lateral.png", "lateral"), ("q1", "q_axial.png", "axial (stretch)")):
+    for prefix, name, what in _Q:
         cols = _indexed(series, prefix)
-        fig, axes = plt.subplots(len(cols) or 1, 1, figsize=(6.4, 1.8 + 1.6 * max(len(cols), 1)), sharex=True,
-                                 squeeze=False)
-        for ax, col in zip(axes[:, 0], cols):
+
+        def setup(axes, what=what, n=len(cols)):
+            for ax in axes[:n]:  # no grid on the empty axes of a series without coordinates
+                ax.grid(alpha=0.3)
+            axes[0].set_title(f"{what} generalised coordinates\n(in the seed basis large and cancelling: read the "
+                              "tip deflection)", fontsize=8)
+            axes[-1].set_xlabel("time (s)")
+
+        fig, axes = _figure((name, len(cols)), len(cols) or 1, 1.8 + 1.6 * max(len(cols), 1), reuse, setup)
+        for ax, col in zip(axes, cols):
             _curves(ax, series, twin, col, 1e3, label, twin_label)
             ax.set_ylabel(f"{col} (mm)")
-            ax.grid(alpha=0.3)
-        axes[0, 0].set_title(f"{what} generalised coordinates\n(in the seed basis large and cancelling: read the tip "
-                             "deflection)", fontsize=8)
-        axes[0, 0].legend(fontsize=8)
-        axes[-1, 0].set_xlabel("time (s)")
+        axes[0].legend(fontsize=8)
         save(fig, name, axes_title_lines=2)
-    cols = _indexed(series, "v_a")
-    fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
-    for k, col in enumerate(cols):
+
+    def setup(axes):
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        axes[0].set_ylabel("actuator voltage (V)")
+        axes[1].set_ylabel("sensor voltage (V)")
+        axes[1].set_xlabel("time (s)")
+
+    fig, axes = _figure(("voltages.png",), 2, 5.0, reuse, setup)
+    for k, col in enumerate(_indexed(series, "v_a")):
         _plot(axes[0], series["time"], series[col], lw=1.0, color=f"C{k}", label=col)
     if v_max:
         for s in (1, -1):
             axes[0].axhline(s * v_max, color="k", lw=0.6, ls=":")
-    axes[0].set_ylabel("actuator voltage (V)")
     for k, col in enumerate(_indexed(series, "v_s")):
         _plot(axes[1], series["time"], series[col], lw=1.0, color=f"C{k}", label=col)
-    axes[1].set_ylabel("sensor voltage (V)")
-    axes[1].set_xlabel("time (s)")
     for ax in axes:
-        ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=8)
     save(fig, "voltages.png")

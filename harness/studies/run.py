@@ -19,7 +19,6 @@ from harness.cosim.ssp import load_ssp
 from harness.cosim.system import System
 from harness.cosim.tables import TableInputs
 from harness.errors import FMUCallError, HarnessError, ScenarioError
-from harness.studies import metrics as metrics_mod
 from harness.studies.fmu_choice import CHOICES, Choice, FMUChooser
 from harness.studies.report import fmu_notes
 from harness.studies.scenarios import Scenario, load, open_inputs
@@ -184,6 +183,8 @@ def scenario_metrics(result: RunResult, twin: RunResult | None) -> dict | None:
     if result.series is None or len(result.series["time"]) < 2:
         return None
     # a run stopped by an error has a shorter record: no reductions against the full-length twin
+    from harness.studies import metrics as metrics_mod  # scipy.signal: imported where metrics are made
+
     twin_series = twin.series if twin is not None and twin.error is None and result.error is None else None
     return metrics_mod.compute(result.series, result.v_max, result.spinup_end, s.quasi_static_cutoff_hz,
                                s.settling_band, twin_series, s.disturbance_time)
@@ -241,7 +242,7 @@ def run_command(args) -> int:
         for name in scenarios:
             print(name)
         return 0
-    ssp = None
+    ssp = pool = None
     try:
         settings = check_run_options(args)
         if args.jobs < 1:
@@ -256,6 +257,7 @@ def run_command(args) -> int:
         requested = set(args.names or scenarios)
         fmu_dir = Path(args.fmu_dir)
         runs = [with_run_options(scenarios[name], args, controller=name in requested) for name in order]
+        pool = _start_pool(args.jobs, len(runs))  # the workers start (and import) while the FMUs are chosen
         chooser = FMUChooser(fmu_dir, getattr(args, "fmus", "native"), fmu_path)
         choices = {}
         for s in runs:  # resolve (and build) every FMU before time zero of the first run
@@ -267,6 +269,8 @@ def run_command(args) -> int:
         print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
         if ssp is not None:
             ssp.close()
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
         return 2
 
     out = Path(args.out)
@@ -274,12 +278,14 @@ def run_command(args) -> int:
     jobs = [(s, choices[s.name].plant, choices[s.name].controller, out / s.name, settings, s.name in requested, ssp)
             for s in runs]
     try:
-        done = _run_all(jobs, args.jobs, progress=not args.no_progress, figures=not args.no_figures)
+        done = _run_all(jobs, args.jobs, progress=not args.no_progress, figures=not args.no_figures, pool=pool)
     except KeyboardInterrupt:
         print("pipe-cosim run: interrupted; the time series recorded so far are in the scenario folders",
               file=sys.stderr)
         return 130
     finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
         if ssp is not None:
             ssp.close()
     status = 0
@@ -355,11 +361,37 @@ def _run_one(job, progress=False) -> RunResult:
     return result
 
 
-def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[str, RunResult]:
+def _warm() -> None:
+    """A new worker's imports, ahead of its first job: FMPy (imported with this module), scipy.signal (metrics),
+    matplotlib's figure and Agg canvas and the default font (figures)."""
+    from matplotlib import font_manager
+    from matplotlib.backends import backend_agg  # noqa: F401
+    from matplotlib.figure import Figure  # noqa: F401
+
+    from harness.studies import metrics  # noqa: F401
+
+    font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
+
+
+def _start_pool(n_jobs: int, n_runs: int):
+    """The pool of ``_run_all`` (None if it runs in this process), its workers started and importing."""
+    if n_jobs <= 1 or n_runs <= 1:
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn"))
+    for _ in range(n_jobs):  # a worker is spawned per job submitted while none is idle
+        pool.submit(_warm)
+    return pool
+
+
+def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True, pool=None) -> dict[str, RunResult]:
     """Run the jobs in order (n_jobs = 1) or in n_jobs worker processes; stop starting new ones after an error.
 
     With workers, a run's metrics and figures (``finish``) are made in the same pool as soon as the run and its
-    twin are done, ahead of the runs still waiting, so figure writing overlaps the co-simulations."""
+    twin are done, ahead of the runs still waiting, so figure writing overlaps the co-simulations. ``pool``: one
+    from ``_start_pool`` (shut down by the caller), else one is made here."""
     done: dict[str, RunResult] = {}
     if n_jobs <= 1 or len(jobs) <= 1:
         for job in jobs:
@@ -368,15 +400,17 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[st
             if result.error is not None:
                 break
         return done
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     waiting = list(jobs)
     twins = {job[0].name: job[0].twin for job in jobs}
     ready: list[str] = []  # runs whose finish can start (they and their twins are done)
     queued: set[str] = set()
     failed = False
-    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    own = pool is None
+    if own:
+        pool = _start_pool(n_jobs, len(jobs))
+    try:
         running: dict = {}
         while waiting or running or ready:
             while len(running) < n_jobs and (ready or (waiting and not failed)):
@@ -404,6 +438,9 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[st
                     if other in done and (not twin or twin in done) and other not in queued:
                         queued.add(other)
                         ready.append(other)
+    finally:
+        if own:
+            pool.shutdown(cancel_futures=True)
     return done
 
 
