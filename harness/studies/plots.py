@@ -122,6 +122,17 @@ def _figure(key: tuple, n_axes: int, height: float, reuse: bool, setup):
     return fig, axes
 
 
+def freeze_heap() -> None:
+    """Collect garbage once, then leave every object alive now (the modules, this process's figures) out of the
+    garbage collector's later passes (``gc.freeze``): matplotlib makes many short-lived objects, and each pass
+    of the oldest generation walked the whole heap of the kept figures (~15 % of a case's figure time). For a
+    worker process that draws case after case; objects made later are collected as usual."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = None, v_max: float | None = None,
                   label: str = "controlled", twin_label: str = "uncontrolled", reuse: bool = True) -> list[Path]:
     """The five PNGs of one case (FIGURES) into out_dir; ``reuse``: redraw this process's figures of the last

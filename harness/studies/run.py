@@ -444,9 +444,18 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True, pool=None)
     return done
 
 
+_heap_frozen = False  # a worker's heap is frozen after its first figures (plots.freeze_heap)
+
+
 def _finish_job(result: RunResult, twin: RunResult | None, figures: bool):
+    global _heap_frozen
     t0 = time.perf_counter()
     finish(result, twin, figures)
+    if figures and not _heap_frozen and result.figures:
+        from harness.studies.plots import freeze_heap
+
+        freeze_heap()
+        _heap_frozen = True
     return result.metrics, result.figures, time.perf_counter() - t0
 
 
