@@ -10,9 +10,9 @@ section 3: the default ``pipe-cosim run`` makes them for every case, and they we
 Cases: the first seed case (omega = 1 rad/s, U = 0.5 m/s, seed-appendix, adaptive-robust controller) with its
 uncontrolled twin, and the twin alone, co-simulated once on the native FMUs (dist/native/, built when missing);
 the three ways take turns (the order rotates every round), and each times the two cases one after the other (a
-reused figure is redrawn with other data, as in a run), after plots.freeze_heap() as in a worker of the run. Prints the median seconds per case of each way over the
-rounds, the medians of the per-round ratios, and whether the three ways wrote the same pixels. The load average
-is printed too: the machine is shared.
+reused figure is redrawn with other data, as in a run), after plots.freeze_heap() as in a worker of the run.
+Prints the median seconds per case of each way over the rounds, the medians of the per-round ratios, and whether
+the three ways wrote the same pixels. The load average is printed too: the machine is shared.
 
     python benchmarks/bench_figures.py [--rounds 7] [--fmu-dir dist]
 """

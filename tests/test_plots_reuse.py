@@ -61,7 +61,8 @@ def test_a_reused_figure_has_the_pixels_of_a_new_one(written, case):
     for name in plots.FIGURES:
         fresh, reused = _pixels(written / "fresh" / str(case) / name), _pixels(written / "reused" / str(case) / name)
         assert fresh.shape == reused.shape, name
-        assert np.array_equal(fresh, reused), f"case {case} {name}: {(fresh != reused).any(axis=-1).sum()} pixels differ"
+        differ = int((fresh != reused).any(axis=-1).sum())
+        assert differ == 0, f"case {case} {name}: {differ} pixels differ"
 
 
 def test_one_figure_is_kept_per_kind_and_number_of_axes(written):

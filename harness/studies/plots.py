@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 import textwrap
+import threading
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +92,7 @@ _TIP = (("tip_lateral", "tip_lateral.png", "lateral tip deflection w2(L, t)"),
 _Q = (("q2", "q_lateral.png", "lateral"), ("q1", "q_axial.png", "axial (stretch)"))
 _SUBPLOT = ("left", "right", "bottom", "top", "wspace", "hspace")
 _figures: dict = {}  # (figure name, number of axes) -> (Figure, axes): this process's figures for reuse
+_reusing = threading.Lock()  # one case at a time draws into them (threads of one process)
 
 
 def _figure(key: tuple, n_axes: int, height: float, reuse: bool, setup):
@@ -137,7 +140,11 @@ def write_figures(out_dir: Path, title: str, series: dict, twin: dict | None = N
                   label: str = "controlled", twin_label: str = "uncontrolled", reuse: bool = True) -> list[Path]:
     """The five PNGs of one case (FIGURES) into out_dir; ``reuse``: redraw this process's figures of the last
     case (the same pixels as new ones, a fraction of the cost)."""
-    out_dir = Path(out_dir)
+    with _reusing if reuse else nullcontext():
+        return _write_figures(Path(out_dir), title, series, twin, v_max, label, twin_label, reuse)
+
+
+def _write_figures(out_dir, title, series, twin, v_max, label, twin_label, reuse) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     lines = textwrap.wrap(title, 90)
