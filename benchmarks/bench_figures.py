@@ -1,18 +1,18 @@
 """Cost of one case's five figures (harness/studies/plots.write_figures), side by side in one run (issue 10,
 section 3: the default ``pipe-cosim run`` makes them for every case, and they were the larger part of its time):
 
-- fresh: a new figure per PNG (new axes and ticks each time) with matplotlib's default PNG settings (zlib
-  level 6, a "Software" text chunk), as ``pipe-cosim run`` did before figure reuse;
-- fresh, fast PNG: the same with plots.PNG_OPTIONS (zlib level 1, no text chunk): what the PNG settings save;
-- reused: this process's figures of the last case redrawn (``reuse=True``, what ``pipe-cosim run`` does now),
-  with plots.PNG_OPTIONS.
+- fresh: a new figure per PNG (new axes and ticks each time; ``reuse=False``), as ``pipe-cosim run`` did before
+  figure reuse;
+- reused: this process's figures of the last case redrawn (``reuse=True``, what ``pipe-cosim run`` does now);
+- reused, PNG level 1: the same with zlib level 1 instead of matplotlib's default (what cheaper PNG settings
+  would save; not used: 0-3 %).
 
 Cases: the first seed case (omega = 1 rad/s, U = 0.5 m/s, seed-appendix, adaptive-robust controller) with its
 uncontrolled twin, and the twin alone, co-simulated once on the native FMUs (dist/native/, built when missing);
 the three ways take turns (the order rotates every round), and each times the two cases one after the other (a
 reused figure is redrawn with other data, as in a run), after plots.freeze_heap() as in a worker of the run.
-Prints the median seconds per case of each way over the rounds, the medians of the per-round ratios, and whether
-the three ways wrote the same pixels. The load average is printed too: the machine is shared.
+Prints the median wall and CPU seconds per case of each way over the rounds, the medians of the per-round ratios,
+and whether the three ways wrote the same pixels. The load average is printed too: the machine is shared.
 
     python benchmarks/bench_figures.py [--rounds 7] [--fmu-dir dist]
 """
@@ -50,17 +50,21 @@ def _series(fmu_dir: Path) -> list[tuple]:
     return [(CASE, out[CASE], out[twin]), (twin, out[twin], None)]
 
 
-def _write(cases, out: Path, reuse: bool, png: dict) -> float:
-    """Seconds per case of writing the figures of ``cases`` into out/<case>/."""
-    saved = plots.PNG_OPTIONS
-    plots.PNG_OPTIONS = png
+def _write(cases, out: Path, reuse: bool, png: dict) -> tuple[float, float]:
+    """(wall, CPU) seconds per case of writing the figures of ``cases`` into out/<case>/ (``png``: savefig's
+    PNG options)."""
+    from matplotlib.figure import Figure
+
+    original = Figure.savefig
+    if png:
+        Figure.savefig = lambda self, *a, **k: original(self, *a, **{**k, **png})
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for title, series, twin in cases:
             plots.write_figures(out / title, title, series, twin, v_max=200.0, reuse=reuse)
-        return (time.perf_counter() - t0) / len(cases)
+        return (time.perf_counter() - t0) / len(cases), (time.process_time() - c0) / len(cases)
     finally:
-        plots.PNG_OPTIONS = saved
+        Figure.savefig = original
 
 
 def _pixels(path: Path):
@@ -76,7 +80,8 @@ def main() -> int:
     args = parser.parse_args()
     print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     cases = _series(Path(args.fmu_dir))
-    ways = {"fresh": (False, {}), "fresh, fast PNG": (False, plots.PNG_OPTIONS), "reused": (True, plots.PNG_OPTIONS)}
+    ways = {"fresh": (False, {}), "reused": (True, {}),
+            "reused, PNG level 1": (True, {"pil_kwargs": {"compress_level": 1}})}
     times = {w: [] for w in ways}
     with tempfile.TemporaryDirectory(prefix="bench-figures-") as tmp:
         root = Path(tmp)
@@ -92,13 +97,14 @@ def main() -> int:
                    for way in names[1:] for c, _, _ in cases for f in plots.FIGURES)
         sizes = {way: sum((root / way / c / f).stat().st_size for c, _, _ in cases for f in plots.FIGURES) / len(cases)
                  for way in names}
-    print(f"figures of one case (five PNGs), median of {args.rounds} rounds:")
+    print(f"figures of one case (five PNGs), median of {args.rounds} rounds (CPU: this process's CPU time, which "
+          "waits for no other job):")
     for way in names:
-        print(f"  {way:16s} {statistics.median(times[way]) * 1e3:7.1f} ms per case   "
-              f"{sizes[way] / 1e3:6.0f} kB of PNG per case")
+        wall, cpu = (statistics.median(t[k] for t in times[way]) * 1e3 for k in (0, 1))
+        print(f"  {way:19s} {wall:7.1f} ms wall {cpu:7.1f} ms CPU per case   {sizes[way] / 1e3:6.0f} kB of PNG")
     for way in names[1:]:
-        ratio = statistics.median(a / b for a, b in zip(times["fresh"], times[way]))
-        print(f"  fresh / {way}: {ratio:.2f} (median of the per-round ratios)")
+        wall, cpu = (statistics.median(a[k] / b[k] for a, b in zip(times["fresh"], times[way])) for k in (0, 1))
+        print(f"  fresh / {way}: {wall:.2f} wall, {cpu:.2f} CPU (medians of the per-round ratios)")
     print(f"  the same pixels in all three: {'yes' if same else 'NO'}")
     print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0 if same else 1

@@ -83,10 +83,8 @@ def _layout(fig, title_lines: int, axes_title_lines: int = 0) -> None:
                         hspace=gap * n / max(h - 0.48 - top - gap * (n - 1), 0.5) if n > 1 else 0.2)
 
 
-#: PNG settings: zlib level 1 (the pixels are the same as at matplotlib's default level 6; files ~1.3 times
-#: larger, written in a fraction of the time) and no "Software" text chunk.
-PNG_OPTIONS = dict(pil_kwargs={"compress_level": 1}, metadata={"Software": None})
-DPI = 90
+DPI = 90  # matplotlib's default PNG settings: zlib level 1 instead saved 0-3 % of a case's figure time (files 9 %
+# larger), so the draw, not the encoding, is what costs (benchmarks/bench_figures.py, docs/harness.md)
 _TIP = (("tip_lateral", "tip_lateral.png", "lateral tip deflection w2(L, t)"),
         ("tip_axial", "tip_axial.png", "axial tip deflection w1(L, t)"))
 _Q = (("q2", "q_lateral.png", "lateral"), ("q1", "q_axial.png", "axial (stretch)"))
@@ -153,7 +151,7 @@ def _write_figures(out_dir, title, series, twin, v_max, label, twin_label, reuse
         fig.suptitle("\n".join(lines), fontsize=8)  # a short title, wrapped, never cut
         _layout(fig, len(lines), axes_title_lines)
         path = out_dir / name
-        fig.savefig(path, dpi=DPI, **PNG_OPTIONS)
+        fig.savefig(path, dpi=DPI)
         paths.append(path)
 
     for column, name, what in _TIP:
