@@ -5,7 +5,7 @@ section 3: the default ``pipe-cosim run`` makes them for every case, and they we
   figure reuse;
 - reused: this process's figures of the last case redrawn (``reuse=True``, what ``pipe-cosim run`` does now);
 - reused, PNG level 1: the same with zlib level 1 instead of matplotlib's default (what cheaper PNG settings
-  would save; not used: 0-3 %).
+  would save; not used: 0-7 %).
 
 Cases: the first seed case (omega = 1 rad/s, U = 0.5 m/s, seed-appendix, adaptive-robust controller) with its
 uncontrolled twin, and the twin alone, co-simulated once on the native FMUs (dist/native/, built when missing);

@@ -83,8 +83,8 @@ def _layout(fig, title_lines: int, axes_title_lines: int = 0) -> None:
                         hspace=gap * n / max(h - 0.48 - top - gap * (n - 1), 0.5) if n > 1 else 0.2)
 
 
-DPI = 90  # matplotlib's default PNG settings: zlib level 1 instead saved 0-3 % of a case's figure time (files 9 %
-# larger), so the draw, not the encoding, is what costs (benchmarks/bench_figures.py, docs/harness.md)
+DPI = 90  # matplotlib's default PNG settings: zlib level 1 instead saved 0-7 % of a case's figure time (files 9 %
+# larger); the draw, not the encoding, is what costs (benchmarks/bench_figures.py, docs/harness.md)
 _TIP = (("tip_lateral", "tip_lateral.png", "lateral tip deflection w2(L, t)"),
         ("tip_axial", "tip_axial.png", "axial tip deflection w1(L, t)"))
 _Q = (("q2", "q_lateral.png", "lateral"), ("q1", "q_axial.png", "axial (stretch)"))
