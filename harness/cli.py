@@ -12,7 +12,7 @@ COMMANDS = (
     ("build", "build the plant and controller FMUs (FMI 2.0 co-simulation) into dist/",
      "harness.packaging.build", "add_build_arguments"),
     ("run", "run the seed's scenarios (plant + controller FMUs): CSV, metrics, figures, report",
-     "harness.studies.run", "add_run_arguments"),
+     "harness.studies.run_options", "add_run_arguments"),
     ("check", "load and exercise FMI 2.0 co-simulation FMUs in child processes: a PASS/FAIL/WARN line per check "
               "(--strict fails warnings)", "harness.check.command", "add_check_arguments"),
     ("sweep", "parameter study on Dask: grid or Monte Carlo over full co-simulations, or --stability-map from the "
