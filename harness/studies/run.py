@@ -19,9 +19,9 @@ from harness.cosim.ssp import load_ssp
 from harness.cosim.system import System
 from harness.cosim.tables import TableInputs
 from harness.errors import FMUCallError, HarnessError, ScenarioError
-from harness.studies import metrics as metrics_mod
-from harness.studies.fmu_choice import CHOICES, Choice, FMUChooser
+from harness.studies.fmu_choice import Choice, FMUChooser
 from harness.studies.report import fmu_notes
+from harness.studies.run_options import add_run_arguments  # noqa: F401  (its old home)
 from harness.studies.scenarios import Scenario, load, open_inputs
 
 PROJECT_FMUS = ("RotatingPipe", "AdaptiveRobustController", "PDController", "PassiveController", "SensorController")
@@ -184,6 +184,8 @@ def scenario_metrics(result: RunResult, twin: RunResult | None) -> dict | None:
     if result.series is None or len(result.series["time"]) < 2:
         return None
     # a run stopped by an error has a shorter record: no reductions against the full-length twin
+    from harness.studies import metrics as metrics_mod  # scipy.signal: imported where metrics are made
+
     twin_series = twin.series if twin is not None and twin.error is None and result.error is None else None
     return metrics_mod.compute(result.series, result.v_max, result.spinup_end, s.quasi_static_cutoff_hz,
                                s.settling_band, twin_series, s.disturbance_time)
@@ -241,7 +243,7 @@ def run_command(args) -> int:
         for name in scenarios:
             print(name)
         return 0
-    ssp = None
+    ssp = pool = None
     try:
         settings = check_run_options(args)
         if args.jobs < 1:
@@ -256,6 +258,7 @@ def run_command(args) -> int:
         requested = set(args.names or scenarios)
         fmu_dir = Path(args.fmu_dir)
         runs = [with_run_options(scenarios[name], args, controller=name in requested) for name in order]
+        pool = _start_pool(args.jobs, len(runs))  # the workers start (and import) while the FMUs are chosen
         chooser = FMUChooser(fmu_dir, getattr(args, "fmus", "native"), fmu_path)
         choices = {}
         for s in runs:  # resolve (and build) every FMU before time zero of the first run
@@ -267,6 +270,8 @@ def run_command(args) -> int:
         print(f"pipe-cosim run: error: {exc}", file=sys.stderr)
         if ssp is not None:
             ssp.close()
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
         return 2
 
     out = Path(args.out)
@@ -274,12 +279,14 @@ def run_command(args) -> int:
     jobs = [(s, choices[s.name].plant, choices[s.name].controller, out / s.name, settings, s.name in requested, ssp)
             for s in runs]
     try:
-        done = _run_all(jobs, args.jobs, progress=not args.no_progress, figures=not args.no_figures)
+        done = _run_all(jobs, args.jobs, progress=not args.no_progress, figures=not args.no_figures, pool=pool)
     except KeyboardInterrupt:
         print("pipe-cosim run: interrupted; the time series recorded so far are in the scenario folders",
               file=sys.stderr)
         return 130
     finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
         if ssp is not None:
             ssp.close()
     status = 0
@@ -355,11 +362,37 @@ def _run_one(job, progress=False) -> RunResult:
     return result
 
 
-def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[str, RunResult]:
+def _warm() -> None:
+    """A new worker's imports, ahead of its first job: FMPy (imported with this module), scipy.signal (metrics),
+    matplotlib's figure and Agg canvas and the default font (figures)."""
+    from matplotlib import font_manager
+    from matplotlib.backends import backend_agg  # noqa: F401
+    from matplotlib.figure import Figure  # noqa: F401
+
+    from harness.studies import metrics  # noqa: F401
+
+    font_manager.get_font(font_manager.findfont(font_manager.FontProperties()))
+
+
+def _start_pool(n_jobs: int, n_runs: int):
+    """The pool of ``_run_all`` (None if it runs in this process), its workers started and importing."""
+    if n_jobs <= 1 or n_runs <= 1:
+        return None
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn"))
+    for _ in range(n_jobs):  # a worker is spawned per job submitted while none is idle
+        pool.submit(_warm)
+    return pool
+
+
+def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True, pool=None) -> dict[str, RunResult]:
     """Run the jobs in order (n_jobs = 1) or in n_jobs worker processes; stop starting new ones after an error.
 
     With workers, a run's metrics and figures (``finish``) are made in the same pool as soon as the run and its
-    twin are done, ahead of the runs still waiting, so figure writing overlaps the co-simulations."""
+    twin are done, ahead of the runs still waiting, so figure writing overlaps the co-simulations. ``pool``: one
+    from ``_start_pool`` (shut down by the caller), else one is made here."""
     done: dict[str, RunResult] = {}
     if n_jobs <= 1 or len(jobs) <= 1:
         for job in jobs:
@@ -368,15 +401,17 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[st
             if result.error is not None:
                 break
         return done
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     waiting = list(jobs)
     twins = {job[0].name: job[0].twin for job in jobs}
     ready: list[str] = []  # runs whose finish can start (they and their twins are done)
     queued: set[str] = set()
     failed = False
-    with ProcessPoolExecutor(max_workers=n_jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+    own = pool is None
+    if own:
+        pool = _start_pool(n_jobs, len(jobs))
+    try:
         running: dict = {}
         while waiting or running or ready:
             while len(running) < n_jobs and (ready or (waiting and not failed)):
@@ -404,12 +439,24 @@ def _run_all(jobs, n_jobs: int, progress: bool, figures: bool = True) -> dict[st
                     if other in done and (not twin or twin in done) and other not in queued:
                         queued.add(other)
                         ready.append(other)
+    finally:
+        if own:
+            pool.shutdown(cancel_futures=True)
     return done
 
 
+_heap_frozen = False  # a worker's heap is frozen after its first figures (plots.freeze_heap)
+
+
 def _finish_job(result: RunResult, twin: RunResult | None, figures: bool):
+    global _heap_frozen
     t0 = time.perf_counter()
     finish(result, twin, figures)
+    if figures and not _heap_frozen and result.figures:
+        from harness.studies.plots import freeze_heap
+
+        freeze_heap()
+        _heap_frozen = True
     return result.metrics, result.figures, time.perf_counter() - t0
 
 
@@ -437,39 +484,3 @@ def _parse_setting(text: str) -> tuple[str, str]:
     if not sep or not name.strip() or not value.strip():
         raise ScenarioError(f"--set {text!r} is not accepted; accepted: NAME=VALUE or INSTANCE.NAME=VALUE")
     return name.strip(), value.strip()
-
-
-def add_run_arguments(parser) -> None:
-    parser.add_argument("names", nargs="*", metavar="NAME", help="scenarios to run (default: all); see --list")
-    parser.add_argument("--list", action="store_true", help="print the scenario names, one per line, and exit")
-    parser.add_argument("--system", default=None, metavar="FILE.ssp",
-                        help="run the system of an SSP 1.0 file (e.g. dist/PipeControlSystem.ssp, written by "
-                             "pipe-cosim build) instead of scenarios")
-    parser.add_argument("--scenarios", default=None, metavar="FILE",
-                        help="scenarios file (default: the shipped harness/data/scenarios.json)")
-    parser.add_argument("--controller", default=None, metavar="NAME|PATH.fmu",
-                        help="controller FMU for the named scenarios: a model name in the FMU folder or a .fmu path")
-    parser.add_argument("--plant", default=None, metavar="NAME|PATH.fmu",
-                        help="plant FMU for every run (twins included): a model name in the FMU folder or a .fmu "
-                             "path, FMI 2.0 or 3.0 (e.g. dist/fmi3/RotatingPipe.fmu)")
-    parser.add_argument("--master", default=None, metavar="ALGORITHM",
-                        help="master algorithm: jacobi, gauss-seidel or jacobi-delayed (libcosim's fixed-step "
-                             "coupling; default: the scenario's, jacobi)")
-    parser.add_argument("--step", type=float, default=None, metavar="H", help="communication step in s (default 0.001)")
-    parser.add_argument("--stop", type=float, default=None, metavar="T", help="stop time in s (default: the scenario's)")
-    parser.add_argument("--set", action="append", metavar="NAME=VALUE",
-                        help="set a parameter in every FMU that has it (INSTANCE.NAME=VALUE: in plant or controller "
-                             "only); repeatable")
-    parser.add_argument("--out", default="results", metavar="DIR", help="output folder (default results/)")
-    parser.add_argument("--fmu-dir", default="dist", metavar="DIR",
-                        help="folder of the project's FMUs, built there when missing (default dist/)")
-    parser.add_argument("--jobs", type=int, default=2, metavar="N",
-                        help="scenarios run in N worker processes at a time (default 2; 1: in this process, "
-                             "with a progress bar)")
-    parser.add_argument("--fmus", choices=CHOICES, default="native",
-                        help="the project's FMUs to run on: native (dist/native/, plain C, built when missing; the "
-                             "default) or python (dist/); a case the native set cannot run (not ported yet, a "
-                             "parameter compiled in at another value, no C compiler) runs on the Python FMUs, said "
-                             "on the terminal and in the report")
-    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
