@@ -26,19 +26,30 @@ import numpy as np
 
 from harness.sweep.table import read_table
 
-DESIGN = (  # (label CASE/CONTROLLER, folder under the root)
-    ("appendix-w1-u0.5/adaptive-robust", "app-ar"),
-    ("appendix-w1-u0.5/AR, adaptation off", "app-ar-off"),
-    ("appendix-w1-u0.5/AR, integral off", "app-ar-noint"),
-    ("appendix-w1-u0.5/PD", "app-pd"),
-    ("appendix-w1-u0.5/sensor-based", "app-sensor"),
-    ("appendix-w1-u1/adaptive-robust", "app-u1-ar"),
-    ("appendix-w1-u1/PD", "app-u1-pd"),
-    ("layers-1m-w1-u0.5/adaptive-robust", "l1m-ar"),
-    ("layers-1m-w1-u0.5/AR, adaptation off", "l1m-ar-off"),
-    ("layers-1m-w1-u0.5/AR, integral off", "l1m-ar-noint"),
-    ("layers-1m-w1-u0.5/sensor-based", "l1m-sensor"),
-)
+def _design():
+    """(label CASE/CONTROLLER, folder under the root) of the study: every seed case in both configurations and
+    the layers-1m cases, for the default law (adaptive-robust), PD (no layers-1m gains) and the sensor-based
+    controller; in the two w1 U0.5 cases also the default law without adaptation and without the integral, and in
+    seed-appendix the sensor-based controller with the plain filter (no disturbance states)."""
+    out = []
+    cases = [("appendix", "app"), ("full", "full"), ("layers-1m", "l1m")]
+    runs = [("w1-u0.5", ""), ("w1-u1", "-u1"), ("w2-u0.5", "-w2u05"), ("w2-u1", "-w2u1")]
+    for case, short in cases:
+        for op, suffix in runs:
+            base = f"{short}{suffix}"
+            out.append((f"{case}-{op}/adaptive-robust", f"{base}-ar"))
+            if op == "w1-u0.5" and case != "full":
+                out += [(f"{case}-{op}/AR, adaptation off", f"{base}-ar-off"),
+                        (f"{case}-{op}/AR, integral off", f"{base}-ar-noint")]
+            if case != "layers-1m":
+                out.append((f"{case}-{op}/PD", f"{base}-pd"))
+            out.append((f"{case}-{op}/sensor-based", f"{base}-sensor"))
+            if op == "w1-u0.5" and case == "appendix":
+                out.append((f"{case}-{op}/sensor-based, plain filter", f"{base}-sensor-plain"))
+    return tuple(out)
+
+
+DESIGN = _design()
 UNCERTAIN = ("EI", "rho_fluid", "m_tip", "damping_beta")
 METRICS = (("lateral_deflection_reduction_db", "RMS reduction after the spin-up (dB)"),
            ("lateral_peak_reduction_db", "peak reduction (dB)"))
