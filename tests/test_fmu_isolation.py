@@ -117,8 +117,12 @@ def fmu_versions(tmp_path_factory):
     (src_f / "fmu_plant").mkdir()
     (src_f / "fmu_plant" / "__init__.py").write_text('"""Not pipe-cosim: a foreign module of the same name."""\n'
                                                    "MARKER = 42.0\n")
-    foreign = FmuBuilder.build_FMU(src_f / "foreign_slave.py", dest=tmp_path_factory.mktemp("foreign"),
-                                   project_files=[src_f / "fmu_plant"])
+    saved_path = list(sys.path)  # pythonfmu's builder puts the script's folder (a foreign fmu_plant) on sys.path
+    try:
+        foreign = FmuBuilder.build_FMU(src_f / "foreign_slave.py", dest=tmp_path_factory.mktemp("foreign"),
+                                       project_files=[src_f / "fmu_plant"])
+    finally:
+        sys.path[:] = saved_path
     shared = tmp_path_factory.mktemp("shared") / "RotatingPipe.fmu"
     rename_bundle(b["RotatingPipe"], main["RotatingPipe"], shared)
     return {"plant_a": main["RotatingPipe"], "ctrl_a": main["AdaptiveRobustController"],

@@ -74,9 +74,15 @@ MODELS: dict[str, ModelSpec] = {m.name: m for m in (
 # bundled code
 def default_source_root() -> Path:
     """The folder holding the packages fmu_plant, fmu_controller, ...: found without importing fmu_plant (which
-    imports scipy, a second that pipe-cosim run's check of stale FMUs would wait for)."""
+    imports scipy, a second that pipe-cosim run's check of stale FMUs would wait for). The packages are installed
+    together (one distribution, one checkout), so it is the folder that holds this ``harness`` package when that
+    folder has fmu_plant; not whatever ``fmu_plant`` comes first on sys.path (a process that has loaded another
+    pythonfmu FMU may have a foreign module of that name there, and spawned workers inherit the path)."""
     import importlib.util
 
+    root = Path(__file__).resolve().parents[2]
+    if (root / "fmu_plant" / "__init__.py").is_file():
+        return root
     spec = importlib.util.find_spec("fmu_plant")
     if spec is None or spec.origin is None:
         raise ModuleNotFoundError("fmu_plant")
