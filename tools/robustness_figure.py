@@ -96,7 +96,8 @@ def figure(data: list[tuple[str, list[dict]]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 0.55 * len(data) + 2.0), sharey=True)
+    height = 0.55 * len(data) + 2.0
+    fig, axes = plt.subplots(1, 2, figsize=(13, height), sharey=True)
     labels = [f"{label}  (n = {sum(r['status'] == 'ok' for r in rows)})" for label, rows in data]
     for ax, (key, title) in zip(axes, METRICS):
         values = [np.array([r[key] for r in rows if r["status"] == "ok" and math.isfinite(r[key])], float)
@@ -112,7 +113,7 @@ def figure(data: list[tuple[str, list[dict]]], path: Path) -> None:
     axes[0].set_yticks(np.arange(len(values))[::-1], labels)
     fig.suptitle("Monte Carlo: plant EI +-10 %, rho_fluid +-20 %, m_tip +-50 %, damping_beta x0.5..2 "
                  "(controller: nominal model)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / height))  # room for the suptitle above the axes' titles
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
