@@ -23,3 +23,15 @@ def test_a_damaged_index_starts_a_new_report(tmp_path):
     (tmp_path / INDEX).write_text("{not json")
     write_report(tmp_path, rows(["x"], 1e-3), "pipe-cosim run x")
     assert "| x | 1.000 |" in (tmp_path / "report.md").read_text()
+
+
+def test_the_report_includes_the_monte_carlo_table_when_the_study_ran_into_its_folder(tmp_path):
+    write_report(tmp_path, rows(["x"], 1e-3), "pipe-cosim run x")
+    report = (tmp_path / "report.md").read_text()
+    assert "## Robustness (Monte Carlo" in report and "Not part of this run" in report
+    (tmp_path / "mc").mkdir()
+    (tmp_path / "mc" / "robustness.md").write_text("| case | controller |\n|---|---|\n| c | AR |\n")
+    (tmp_path / "mc" / "robustness.png").write_bytes(b"\x89PNG")
+    write_report(tmp_path, rows(["x"], 1e-3), "pipe-cosim run x")
+    report = (tmp_path / "report.md").read_text()
+    assert "| c | AR |" in report and "(mc/robustness.png)" in report and "Not part of this run" not in report

@@ -11,7 +11,8 @@ Each sweep folder holds one (case, controller) of the study, run as (docs/contro
 of the same plant), the share of unstable points (``stable`` false, i.e. an oscillation growing faster than
 5 %/s after the spin-up, or a failed point: a loop that drove the plant past its limits), the largest peak
 voltage, the median lateral oscillation (RMS of the deflection minus its quasi-static part) and the parameter
-whose error costs most (the most negative correlation of the RMS reduction with |log(x / median x)|); and writes ``robustness.png`` into the root: the distributions of both reductions side by side per
+whose error costs most (the most negative correlation of the RMS reduction with |log(x / median x)|); and writes that table as
+``robustness.md`` (which the report of ``pipe-cosim run`` into the root's parent includes) and ``robustness.png`` into the root: the distributions of both reductions side by side per
 case and controller (box: quartiles, whiskers: 5th-95th percentile, dots: the points).
 LABEL is ``CASE/CONTROLLER``; without arguments the folders of the study's design (``DESIGN``) that exist.
 """
@@ -28,7 +29,8 @@ from harness.sweep.table import read_table
 
 def _design():
     """(label CASE/CONTROLLER, folder under the root) of the study: every seed case in both configurations and
-    the layers-1m cases, for the default law (adaptive-robust), PD (no layers-1m gains) and the sensor-based
+    the layers-1m cases, for the default law (adaptive-robust), PD (not in layers-1m: its scenarios give the controller
+    the layers-1m default-law gains, ports PD has not) and the sensor-based
     controller; in the two w1 U0.5 cases also the default law without adaptation and without the integral, and in
     seed-appendix the sensor-based controller with the plain filter (no disturbance states)."""
     out = []
@@ -136,9 +138,11 @@ def main(argv=None) -> int:
     if not data:
         print(f"robustness_figure: no sweep folders of the design under {root}", file=sys.stderr)
         return 2
-    print(markdown([(label, summary(rows)) for label, rows in data]))
+    table = markdown([(label, summary(rows)) for label, rows in data])
+    print(table)
+    (root / "robustness.md").write_text(table + "\n")  # the report of pipe-cosim run into root's parent includes it
     figure(data, root / "robustness.png")
-    print(f"\nfigure: {root / 'robustness.png'}")
+    print(f"\nfigure: {root / 'robustness.png'}, table: {root / 'robustness.md'}")
     return 0
 
 

@@ -108,6 +108,30 @@ def fmu_lines(results: list[dict]) -> list[str]:
     return lines
 
 
+#: written by tools/robustness_figure.py into the Monte Carlo root (default results/mc/)
+ROBUSTNESS_TABLE, ROBUSTNESS_FIGURE = Path("mc") / "robustness.md", Path("mc") / "robustness.png"
+
+
+def robustness_lines(out_dir: Path) -> list[str]:
+    """The report's Monte Carlo section: the table of ``<out>/mc/robustness.md`` (and its figure) when the study
+    has been run into this folder, else how to run it (it is 7400 co-simulations, not part of ``pipe-cosim run``)."""
+    lines = ["", "## Robustness (Monte Carlo over the plant's parameters)", ""]
+    table = out_dir / ROBUSTNESS_TABLE
+    if table.is_file():
+        lines += [f"From `{ROBUSTNESS_TABLE.as_posix()}` (tools/robustness_figure.py over the sweeps in "
+                  f"`{ROBUSTNESS_TABLE.parent.as_posix()}/`; definitions and findings: docs/control.md, \"Robustness "
+                  "and disturbances\").", "", table.read_text().strip()]
+        if (out_dir / ROBUSTNESS_FIGURE).is_file():
+            lines += ["", f"![Monte Carlo distributions]({ROBUSTNESS_FIGURE.as_posix()})"]
+    else:
+        lines.append("Not part of this run: one `pipe-cosim sweep --samples 200 ... --out "
+                     f"{(out_dir / 'mc').as_posix()}/NAME` per case and controller, then `python "
+                     "tools/robustness_figure.py` writes the table and figure there, which the next report into this "
+                     "folder includes (commands and the measured table: docs/control.md, \"Robustness and "
+                     "disturbances\").")
+    return lines
+
+
 def write_report(out_dir: Path, results: list[dict], command: str = "pipe-cosim run") -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -126,6 +150,7 @@ def write_report(out_dir: Path, results: list[dict], command: str = "pipe-cosim 
     ]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     lines += fmu_lines(results)
+    lines += robustness_lines(out_dir)
     failed = [r for r in results if r.get("error")]
     if failed:
         lines += ["", "## Failed runs", ""]
