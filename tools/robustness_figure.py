@@ -29,8 +29,8 @@ from harness.sweep.table import read_table
 
 def _design():
     """(label CASE/CONTROLLER, folder under the root) of the study: every seed case in both configurations and
-    the layers-1m cases, for the default law (adaptive-robust), PD (not in layers-1m: its scenarios give the controller
-    the layers-1m default-law gains, ports PD has not) and the sensor-based
+    the layers-1m cases, for the default law (adaptive-robust), PD (in layers-1m with its shipped gains, tuned for the
+    seed layout: tools/data/layers-1m-pd-scenarios.json) and the sensor-based
     controller; in the two w1 U0.5 cases also the default law without adaptation and without the integral, and in
     seed-appendix the sensor-based controller with the plain filter (no disturbance states)."""
     out = []
@@ -43,8 +43,7 @@ def _design():
             if op == "w1-u0.5" and case != "full":
                 out += [(f"{case}-{op}/AR, adaptation off", f"{base}-ar-off"),
                         (f"{case}-{op}/AR, integral off", f"{base}-ar-noint")]
-            if case != "layers-1m":
-                out.append((f"{case}-{op}/PD", f"{base}-pd"))
+            out.append((f"{case}-{op}/PD" + (" (seed-layout gains)" if case == "layers-1m" else ""), f"{base}-pd"))
             out.append((f"{case}-{op}/sensor-based", f"{base}-sensor"))
             if op == "w1-u0.5" and case == "appendix":
                 out.append((f"{case}-{op}/sensor-based, plain filter", f"{base}-sensor-plain"))
