@@ -114,7 +114,7 @@ ROBUSTNESS_TABLE, ROBUSTNESS_FIGURE = Path("mc") / "robustness.md", Path("mc") /
 
 def robustness_lines(out_dir: Path) -> list[str]:
     """The report's Monte Carlo section: the table of ``<out>/mc/robustness.md`` (and its figure) when the study
-    has been run into this folder, else how to run it (it is 7400 co-simulations, not part of ``pipe-cosim run``)."""
+    has been run into this folder, else how to run it (8200 points, not part of ``pipe-cosim run``)."""
     lines = ["", "## Robustness (Monte Carlo over the plant's parameters)", ""]
     table = out_dir / ROBUSTNESS_TABLE
     if table.is_file():
