@@ -198,13 +198,19 @@ class {model}(Fmi2Slave):
 
 
 def _describe(resources: Path, entry: str, model: str, package: str):
-    """Instantiate the staged slave in this process: model description and port list (then forget the modules)."""
+    """Instantiate the staged slave in this process: model description and port list (then forget the modules).
+    No bytecode is written while it is imported: the staged folder becomes the FMU's resources, and a
+    ``__pycache__`` of this interpreter's version has no place in an FMU (nor does $PYTHONDONTWRITEBYTECODE of the
+    building shell decide what the FMU holds)."""
     sys.path.insert(0, str(resources))
+    dont_write = sys.dont_write_bytecode
+    sys.dont_write_bytecode = True
     try:
         module = importlib.import_module(entry)
         instance = getattr(module, model)(instance_name="pipe-cosim-build", resources=str(resources))
         return instance, instance.to_xml(MODEL_OPTIONS)
     finally:
+        sys.dont_write_bytecode = dont_write
         sys.path.remove(str(resources))
         for name in [m for m in sys.modules if m == entry or m == package or m.startswith(package + ".")]:
             del sys.modules[name]
