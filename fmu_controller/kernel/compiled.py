@@ -72,6 +72,13 @@ class _Compiled:
 
     _law_index = _b.LAW_FEEDFORWARD_OR_SEED
 
+    def _open(self, ndof: int, library=None):
+        """``_attach`` the given library, or the one for ndof / 2 modes (LawLibraryUnavailable if there is none)."""
+        lib = library or _b.library(ndof // 2)
+        if lib is None:
+            raise _b.LawLibraryUnavailable(_b.unavailable_reason(ndof // 2) or "the law library is not loaded")
+        self._attach(lib, ndof)
+
     def _attach(self, lib: "_b.LawLibrary", ndof: int):
         """Before the numpy constructor runs (its reset sets the state through the properties)."""
         self._lib = lib
@@ -142,10 +149,7 @@ class CompiledFeedforwardLaw(_Compiled, FeedforwardAdaptiveRobustLaw):
         if not isinstance(model, QuasiStaticModel):  # the numpy law's check, before the library is chosen
             _reject("model", model, "a QuasiStaticModel (fmu_controller.robust.nominal_quasi_static)")
         m = model.K_pea.shape[0]
-        lib = library or _b.library(m // 2)
-        if lib is None:
-            raise _b.LawLibraryUnavailable(_b.unavailable_reason(m // 2) or "the law library is not loaded")
-        self._attach(lib, m)
+        self._open(m, library)
         self._state = self._core.ff
         super().__init__(model, *args, **kwargs)
         for name, value in (("law", 1.0), ("feedforward", self.feedforward), ("v_max", self.v_max), ("U", 0.0),
@@ -192,10 +196,7 @@ class CompiledSeedLaw(_Compiled, AdaptiveRobustLaw):
 
     def __init__(self, K_pea, *args, library=None, **kwargs):
         m = _actuator_matrix(K_pea).shape[0]  # the numpy law's check, before the library is chosen
-        lib = library or _b.library(m // 2)
-        if lib is None:
-            raise _b.LawLibraryUnavailable(_b.unavailable_reason(m // 2) or "the law library is not loaded")
-        self._attach(lib, m)
+        self._open(m, library)
         self._state = self._core
         super().__init__(K_pea, *args, **kwargs)
         for name, value in (("law", 2.0), ("v_max", self.v_max), ("piezo_stiffness", 0.0), ("K_D", self.K_D),
@@ -225,10 +226,7 @@ class CompiledPDLaw(_Compiled, PDLaw):
 
     def __init__(self, K_pea, *args, library=None, **kwargs):
         m = _actuator_matrix(K_pea).shape[0]  # the numpy law's check, before the library is chosen
-        lib = library or _b.library(m // 2)
-        if lib is None:
-            raise _b.LawLibraryUnavailable(_b.unavailable_reason(m // 2) or "the law library is not loaded")
-        self._attach(lib, m)
+        self._open(m, library)
         super().__init__(K_pea, *args, **kwargs)
         for name, value in (("v_max", self.v_max), ("piezo_stiffness", 0.0), ("kp", self.kp), ("kd", self.kd),
                             ("K_PINV", self.K_pinv)):
