@@ -178,7 +178,8 @@ def _write_figures(out_dir, title, series, twin, v_max, label, twin_label, reuse
         for ax, col in zip(axes, cols):
             _curves(ax, series, twin, col, 1e3, label, twin_label)
             ax.set_ylabel(f"{col} (mm)")
-        axes[0].legend(fontsize=8)
+        if axes[0].get_legend_handles_labels()[0]:  # a case without generalised coordinates draws no curves
+            axes[0].legend(fontsize=8)
         save(fig, name, axes_title_lines=2)
 
     def setup(axes):
