@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from native_support import native_fmus
 
 from harness.cosim import cloop
 from harness.cosim.master import MasterAlgorithm
@@ -12,11 +11,6 @@ from harness.studies.run import run_scenario
 from harness.studies.scenarios import load
 
 SCENARIOS = load()
-
-
-@pytest.fixture(scope="module")
-def native(tmp_path_factory):
-    return native_fmus(tmp_path_factory)
 
 
 def _run(monkeypatch, scenario, plant, controller, settings=(), c_loop=True):

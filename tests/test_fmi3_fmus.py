@@ -20,7 +20,6 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
-from native_support import native_fmus
 
 from harness.cosim.fmi3 import FMU3Instance, open_fmu
 from harness.errors import FMUCallError
@@ -41,11 +40,6 @@ def fmi3(tmp_path_factory):
         out = tmp_path_factory.mktemp("fmi3")
         _BUILT["fmi3"] = {p.stem: p for p in build_fmi3_fmus(out, 3, win64=bool(MINGW))}
     return _BUILT["fmi3"]
-
-
-@pytest.fixture(scope="module")
-def native(tmp_path_factory):
-    return native_fmus(tmp_path_factory)
 
 
 def _md(path):

@@ -16,8 +16,6 @@ import os
 
 import numpy as np
 import pytest
-from fmu_support import built_fmus
-from native_support import native_fmus
 
 from harness.studies.run import run_scenario
 from harness.studies.scenarios import load
@@ -25,16 +23,6 @@ from harness.studies.scenarios import load
 STOP = float(os.environ.get("PIPECOSIM_NATIVE_AGREEMENT_STOP", "2.0"))
 TOLERANCE = 1e-9
 CASES = [f"{config}-w{w}-u{u}-ar" for config in ("appendix", "full") for w in (1, 2) for u in ("0.5", "1")]
-
-
-@pytest.fixture(scope="module")
-def native(tmp_path_factory):
-    return native_fmus(tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def python_fmus(tmp_path_factory):
-    return built_fmus(tmp_path_factory)
 
 
 def _run(scenario, plant, controller):

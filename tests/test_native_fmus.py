@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmu_support import Instance, built_fmus, expect_error
-from native_support import NATIVE_MODELS, clean_env, compile_host, native_fmus
+from fmu_support import Instance, expect_error
+from native_support import NATIVE_MODELS, clean_env, compile_host
 
 from harness.check.runner import run_checks
 
@@ -34,16 +34,6 @@ HOST_CASES = {
     "PassiveController": ("v_a[1]", {"q2[1]": 2e-3}),
     "SensorController": ("v_a[1]", {"v_s[1]": 0.3, "v_s[2]": -0.2, "Omega": 0.5, "Omega_dot": 0.1}),
 }
-
-
-@pytest.fixture(scope="module")
-def native(tmp_path_factory):
-    return native_fmus(tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def python_fmus(tmp_path_factory):
-    return built_fmus(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

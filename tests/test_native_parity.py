@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmu_support import built_fmus
-from native_support import native_fmus
 
 from harness.studies.run import run_scenario
 from harness.studies.scenarios import load
@@ -22,16 +20,6 @@ STOP = 2.0
 TOLERANCE = 1e-9
 CASES = [f"appendix-w{w}-u0.5-{c}" for w in (1, 2) for c in ("ar", "seed", "sensor")]
 V_MAX_SATURATED = 40.0
-
-
-@pytest.fixture(scope="module")
-def native(tmp_path_factory):
-    return native_fmus(tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def python_fmus(tmp_path_factory):
-    return built_fmus(tmp_path_factory)
 
 
 def _scenario(case):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
-from native_support import NATIVE_MODELS, clean_env, compile_host, native_fmus
+from native_support import NATIVE_MODELS, clean_env, compile_host
 
 MINGW = shutil.which("x86_64-w64-mingw32-gcc")
 WINE = shutil.which("wine")
@@ -25,11 +25,6 @@ pytestmark = pytest.mark.skipif(not (MINGW and WINE), reason="win64 check needs 
 from test_native_fmus import HOST_CASES  # noqa: E402
 
 STEPS, H = 300, 1e-3
-
-
-@pytest.fixture(scope="module")
-def native(tmp_path_factory):
-    return native_fmus(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,6 @@ import shutil
 import sys
 import tempfile
 import uuid
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -38,8 +37,9 @@ from harness.packaging.build import MODELS, default_source_root
 from harness.packaging.description import _types_element, _units_element, documentation_page
 from harness.packaging.metadata import AUTHOR, COPYRIGHT, LICENSE, PROJECT_VERSION, BuildError
 from harness.packaging.native_fmu import (INCLUDE_DIRS, MODEL_SOURCES, NativeBuildError, _c_double, _c_string,
-                                          _headers, compile_binary, find_compiler, fmi_include, model_config,
-                                          native_ports, parse_settings, variable_names, write_fmu_archive)
+                                          _headers, find_compiler, fmi_include, model_config, native_ports,
+                                          parse_settings, platform_binaries, report_built, variable_names,
+                                          write_fmu_archive)
 
 FMI3_SOURCES = ("fmu_common/native/fmi3_cosim.c",)
 #: FMI 3.0 platform tuples of the binaries (FMI 3.0 section 2.5.1.1)
@@ -401,11 +401,8 @@ def build_fmi3_fmu(model: str, out_dir, n_modes: int = 3, settings: dict | None 
             sources = sources + data
             generated += data + [gen / "plant_data.h"]
         includes = [gen, *[source_root / d for d in INCLUDE_DIRS], fmi_include()]
-        so = compile_binary(sources, includes, Path(tmp) / f"{model}.so", cc)
-        dll = compile_binary(sources, includes, Path(tmp) / f"{model}.dll", win_cc, target="win64") if win_cc else None
-        binaries = {f"binaries/{PLATFORMS['linux64'][0]}/{model}.so": so}
-        if dll is not None:
-            binaries[f"binaries/{PLATFORMS['win64'][0]}/{model}.dll"] = dll
+        binaries = platform_binaries(model, sources, includes, Path(tmp), cc, win_cc,
+                                     (PLATFORMS["linux64"][0], PLATFORMS["win64"][0]))
         return write_fmu_archive(
             out_dir / f"{model}.fmu", md, doc, binaries, sources + headers + generated,
             ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
@@ -453,16 +450,7 @@ def run_fmi3_build(args, required: bool) -> int:
     except BuildError as exc:
         print(f"pipe-cosim build: error: {exc}", file=sys.stderr)
         return 2
-    status = 0
-    for path in paths:
-        problems = validate_fmi3(path)
-        binaries = sorted(n.split("/")[1] for n in zipfile.ZipFile(path).namelist() if n.startswith("binaries/")
-                          and not n.endswith("/"))
-        print(f"{path}  ({path.stat().st_size // 1024} KiB, n = {args.modes}, FMI 3.0, native C: {', '.join(binaries)}): "
-              + ("validate_fmu: no problems" if not problems else f"validate_fmu: {len(problems)} problem(s)"))
-        for p in problems:
-            print(f"    {p}")
-            status = 1
+    status = report_built(paths, validate_fmi3, "FMI 3.0, native C", args.modes)
     if {"RotatingPipe", "AdaptiveRobustController"} <= {p.stem for p in paths}:
         from harness.errors import HarnessError
         from harness.packaging.ssp import write_ssp
