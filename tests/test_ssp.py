@@ -212,7 +212,8 @@ def test_libcosim_runs_the_ssp_like_the_harness_with_libcosims_coupling(ssp_file
     # twin's deflection over the same 0.5 s: visible (> 1e-5 of it) and a perturbation of the control effort of
     # order omega h (0.035 at the second bending mode, 35 rad/s, h = 1 ms): below 0.1 of it
     jac = _harness(ssp_file, stop, "jacobi", tmp_path)
-    twin = load()[load()[CASE].twin].with_(stop_time=stop)
+    scenarios = load()
+    twin = scenarios[scenarios[CASE].twin].with_(stop_time=stop)
     passive = run_scenario(twin, fmu_dir / "RotatingPipe.fmu", fmu_dir / "PassiveController.fmu", tmp_path / "twin",
                            progress=False)
     assert passive.error is None, passive.error
